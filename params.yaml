@@ -81,6 +81,7 @@ tactile_corpus:
     prism_across_flats_mm: 30.0
     tilt_deg: 3.0
     offset_mm: 6.0
+    max_motion_px: 15.0
   block: 1000
 depth:
   backend: stereo
@@ -219,24 +220,27 @@ trajectories:
   global_registration: {voxel_m: 0.006, normal_radius_m: 0.015, feature_radius_m: 0.03, distance_threshold_m: 0.009,
     max_iterations: 20000, confidence: 0.9, seed: 0}
   kiss_icp: {voxel_m: 0.006, fixed_threshold_m: 0.01, max_points_per_voxel: 20, max_iterations: 500, convergence: 1.0e-05}
-tactile_flow: {preset: medium, finest_scale: 0, patch_size: null, patch_stride: null, gradient_descent_iterations: null,
+tactile_flow: {preset: medium, finest_scale: 1, patch_size: null, patch_stride: null, gradient_descent_iterations: null,
   variational_refinement_iterations: null, use_mean_normalization: true, warm_start: true, loaded_threshold_px: 0.25,
   dtype: float32}
 tactile_forces: {backend: unet, model_dir: models/tactile_force, analytic_path: models/tactile_force/analytic.json,
   batch_size: 16, dtype: float16, contact_threshold_n: 0.3, hold_normal_n: 1.0}
-tactile_force_model: {seed: 0, epochs: 40, batch_size: 32, lr: 0.002, weight_decay: 0.0001, base_channels: 16,
-  levels: 2, coords: true, features: physics, total_loss_weight: 1.0, field_samples: 20000, flow_noise_px: 0.03,
+tactile_force_model: {seed: 0, epochs: 10, batch_size: 32, lr: 0.002, weight_decay: 0.0001, base_channels: 16,
+  levels: 2, coords: true, features: physics, total_loss_weight: 1.0, field_samples: 16000, flow_noise_px: 0.03,
   threads: 2}
 tactile_pretrain: {seed: 0, images: 24000, batch_size: 64, lr: 0.0015, warmup_frac: 0.05, weight_decay: 0.05,
   mask_ratio: 0.75, image_size: 64, patch_size: 8, embed_dim: 192, depth: 12, num_heads: 3, decoder_dim: 128,
-  decoder_depth: 2, noise_std: 0.02, checkpoint_every: 50, probe_train: 4000, probe_test: 2000, threads: 2}
+  decoder_depth: 2, norm_pix_loss: false, noise_std: 0.02, checkpoint_every: 50, probe_train: 4000, probe_test: 2000,
+  threads: 2}
 dataset: {action: relative, val_fraction: 0.2, split_seed: 0, image_size: 84, n_points: 512, n_scene_points: 512}
 policy:
   obs: object_cloud
   tactile: pretrained
   fusion: resfilm
+  resfilm_alpha: scalar
   tactile_encoder: models/tactile_encoder
   tactile_finetune: false
+  tactile_obs_steps: 1
   use_state: true
   n_obs_steps: 2
   horizon: 16

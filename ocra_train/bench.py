@@ -36,6 +36,7 @@ def _policy_and_observation(seed: int = 0):
     cfg = PolicyConfig(
         n_obs_steps=p.n_obs_steps, horizon=p.horizon, n_action_steps=p.action_steps_for("default"),
         n_points=p.n_points, feature_dim=p.feature_dim, tactile_vit=vit.to_dict(),
+        tactile_obs_steps=p.tactile_obs_steps,
         unet_dims=tuple(p.unet_dims), unet_kernel_size=p.unet_kernel_size, unet_groups=p.unet_groups,
         step_embed_dim=p.step_embed_dim, num_inference_steps=p.num_inference_steps,
     )

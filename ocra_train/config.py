@@ -55,6 +55,9 @@ class PolicyParams:
     resfilm_alpha: Literal["scalar", "per_channel"] = "scalar"  # one gate, or one per feature channel
     tactile_encoder: str = "models/tactile_encoder"  # pretrained TactileViT (config.json + safetensors)
     tactile_finetune: bool = False  # False: the ViT stays frozen (features cached once in training)
+    # the latest observation steps whose touch is encoded: 1 halves the ViT's share of a chunk
+    # (touch is a present-state signal; motion history comes from the clouds and poses)
+    tactile_obs_steps: int = 1
     use_state: bool = True  # the object's current pose (translation + 6D rotation) as input
     n_obs_steps: int = 2
     horizon: int = 16
@@ -80,6 +83,8 @@ class PolicyParams:
     def __post_init__(self) -> None:
         if self.n_obs_steps < 1 or self.horizon < 1:
             raise ValueError("n_obs_steps and horizon must be positive")
+        if not 1 <= self.tactile_obs_steps <= self.n_obs_steps:
+            raise ValueError(f"tactile_obs_steps must be in 1..n_obs_steps, got {self.tactile_obs_steps}")
         if "default" not in self.n_action_steps:
             raise ValueError("n_action_steps needs a 'default' entry")
         for task, n in self.n_action_steps.items():

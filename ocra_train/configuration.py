@@ -28,6 +28,7 @@ class PolicyConfig:
     fusion: str = "resfilm"  # resfilm | concat
     resfilm_alpha: str = "scalar"  # scalar | per_channel
     tactile_finetune: bool = False
+    tactile_obs_steps: int = 1  # the latest observation steps that carry touch
     use_state: bool = True
     n_obs_steps: int = 2
     horizon: int = 16
@@ -65,6 +66,8 @@ class PolicyConfig:
         ):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"PolicyConfig.{name}={getattr(self, name)!r}; expected one of {allowed}")
+        if not 1 <= self.tactile_obs_steps <= self.n_obs_steps:
+            raise ValueError("tactile_obs_steps must be between 1 and n_obs_steps")
         if self.n_obs_steps - 1 + self.n_action_steps > self.horizon:
             raise ValueError("n_obs_steps - 1 + n_action_steps must fit in horizon")
 

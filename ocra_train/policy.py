@@ -155,13 +155,20 @@ class DiffusionPolicy(nn.Module):
             visual = self.cloud_encoder(self._cloud(key, pts)).reshape(B, S, -1)
         parts = [visual]
         if c.uses_tactile:
+            # touch enters the latest `tactile_obs_steps` steps; earlier steps stay vision-only
+            # (the ViT is the costliest part of a chunk: ~8 ms per pad-frame on 2 cores)
+            k = c.tactile_obs_steps
             if TACTILE_FEATURES in batch:
-                f = batch[TACTILE_FEATURES]
-                f_t = self.tactile_encoder(features=f.reshape(B * S, -1))
+                f = batch[TACTILE_FEATURES][:, S - k :]
+                f_t = self.tactile_encoder(features=f.reshape(B * k, -1))
             else:
-                tac = batch[TACTILE]
-                f_t = self.tactile_encoder(tac.reshape(B * S, *tac.shape[2:]))
-            parts = [self.fusion(visual, f_t.reshape(B, S, -1))]
+                tac = batch[TACTILE][:, S - k :]
+                f_t = self.tactile_encoder(tac.reshape(B * k, *tac.shape[2:]))
+            fused = self.fusion(visual[:, S - k :], f_t.reshape(B, k, -1))
+            earlier = visual[:, : S - k]
+            if fused.shape[-1] != visual.shape[-1]:  # concat: no touch = zeros in the touch half
+                earlier = torch.cat([earlier, torch.zeros_like(earlier)], dim=-1)
+            parts = [torch.cat([earlier, fused], dim=1)]
         if not c.use_state:
             return torch.cat(parts, dim=-1).reshape(B, -1)
         state = batch[STATE]

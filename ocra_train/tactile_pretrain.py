@@ -59,7 +59,7 @@ def encoder_inputs(ff_array, cell_mm: float, size: int, start: int = 0, stop: in
 def vit_config(p) -> TactileViTConfig:
     return TactileViTConfig(image_size=p.image_size, patch_size=p.patch_size, embed_dim=p.embed_dim, depth=p.depth,
                             num_heads=p.num_heads, decoder_dim=p.decoder_dim, decoder_depth=p.decoder_depth,
-                            mask_ratio=p.mask_ratio)
+                            mask_ratio=p.mask_ratio, norm_pix_loss=p.norm_pix_loss)
 
 
 def _lr(step: int, total: int, p) -> float:

@@ -62,7 +62,8 @@ def policy_config(policy: PolicyParams, dataset_attrs: dict, task: str, variant:
     return PolicyConfig(
         variant=variant, task=task, obs=policy.obs, tactile=policy.tactile, fusion=policy.fusion,
         resfilm_alpha=policy.resfilm_alpha,
-        tactile_finetune=policy.tactile_finetune, use_state=policy.use_state,
+        tactile_finetune=policy.tactile_finetune, tactile_obs_steps=policy.tactile_obs_steps,
+        use_state=policy.use_state,
         n_obs_steps=policy.n_obs_steps, horizon=policy.horizon, n_action_steps=policy.action_steps_for(task),
         action_mode=dataset_attrs["action_mode"], n_points=policy.n_points, feature_dim=policy.feature_dim,
         cameras=tuple(dataset_attrs["cameras"]), image_size=dataset_attrs["image_size"],
@@ -181,8 +182,9 @@ def train_variant(
             ds.obs_keys = [k for k in ds.obs_keys if k != TACTILE]
         ds_train.data.pop(TACTILE)  # shared by both splits
     params = [p for p in policy.parameters() if p.requires_grad]
-    # ResFiLM's alpha starts at 0 and only grows once gamma/beta have found a useful direction;
-    # a larger step for this one scalar lets touch enter within a short CPU run
+    # ResFiLM's alpha starts at 0 and grows only once gamma/beta have found a useful direction
+    # (a saddle at 0); a larger step for this one scalar lets touch in within a short CPU run
+    # (synthetic Weight Sort, 1000 steps: |alpha| 0.04 with the base rate, 0.13 with 10x)
     alpha = [p for n, p in policy.named_parameters() if n == "fusion.alpha" and p.requires_grad]
     groups = [{"params": [p for p in params if all(p is not a for a in alpha)], "lr_scale": 1.0}]
     if alpha:
@@ -238,12 +240,17 @@ def train_variant(
         "final_train_loss": state["train_loss"][-1][1] if state["train_loss"] else None,
         "final_val_loss": state["val_loss"][-1][1] if state["val_loss"] else None,
         "train_windows": len(ds_train), "val_windows": len(ds_val),
-        "alpha": float(policy.fusion.alpha.abs().mean()) if hasattr(getattr(policy, "fusion", None), "alpha") else None,
+        "alpha": _resfilm_alpha(ema.model),
         "train_loss": state["train_loss"], "val_loss": state["val_loss"],
     }
     store.write_json_metrics(done, summary)
     shutil.rmtree(ckpt_dir, ignore_errors=True)
     return summary
+
+
+def _resfilm_alpha(policy: DiffusionPolicy) -> float | None:
+    alpha = getattr(getattr(policy, "fusion", None), "alpha", None)
+    return None if alpha is None else float(alpha.detach().abs().mean())
 
 
 def write_loss_csv(path: Path, train_loss: list, val_loss: list) -> None:

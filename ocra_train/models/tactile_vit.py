@@ -56,7 +56,8 @@ class TactileViTConfig:
     decoder_depth: int = 2
     decoder_heads: int = 4
     mask_ratio: float = 0.75
-    norm_pix_loss: bool = True
+    norm_pix_loss: bool = False  # per-patch normalised targets (MAE's images); off for force fields
+    norm_pix_eps: float = 1e-2  # variance floor of the normalisation (smooth patches are not noise)
     input_kind: InputKind = "force_field"  # what `tactile_input` should build for this encoder
     input_scale: float = 20.0  # `scale` passed to tactile_input (kPa for force fields)
 
@@ -288,7 +289,7 @@ class TactileViT(nn.Module):
         target = self.patchify(x if target is None else target)
         if self.config.norm_pix_loss:
             mean, var = target.mean(-1, keepdim=True), target.var(-1, keepdim=True)
-            target = (target - mean) / (var + 1e-6).sqrt()
+            target = (target - mean) / (var + self.config.norm_pix_eps).sqrt()
         mask = torch.ones(B, N, device=x.device)
         mask[:, :keep] = 0
         mask = torch.gather(mask, 1, ids_restore)

@@ -6,9 +6,10 @@
 
 Targets: >= 20 pad-frames/s and >= 50 images/s on 2 cores. The particle images are synthetic
 (Gaussian dots moved by a smooth field) so the benchmark needs neither the simulator nor a
-corpus. The MAE figure imports ocra_train lazily: a benchmark, not library code. On a machine
-shared with other jobs torch's thread pool degrades badly; OCRA_BENCH_THREADS=1 measures a
-single core.
+corpus. The MAE figure imports ocra_train lazily: a benchmark, not library code. The default
+is one thread (one core: the targets are met on one of the two); OCRA_BENCH_THREADS=2 uses both,
+which helps on an idle machine and hurts badly on a shared one (torch's thread pool
+oversubscribed: 28 ms instead of 6 ms per U-Net call measured at load 3).
 """
 
 from __future__ import annotations
@@ -104,10 +105,10 @@ def bench_mae(quick: bool = False, threads: int = 2, batch: int = 64) -> dict:
 
 
 def bench_tactile(quick: bool = False) -> dict:
-    """Both figures; threads from OCRA_BENCH_THREADS (default 2: the target machine's cores)."""
+    """Both figures; threads per process from OCRA_BENCH_THREADS (default 1, see the module doc)."""
     import os
 
-    threads = int(os.environ.get("OCRA_BENCH_THREADS", "2"))
+    threads = int(os.environ.get("OCRA_BENCH_THREADS", "1"))
     out = bench_pad_frames(quick, threads)
     out.update(bench_mae(quick, threads))
     out["threads"] = threads

@@ -91,6 +91,7 @@ class TactilePretrainParams:
     num_heads: int = 3
     decoder_dim: int = 128
     decoder_depth: int = 2
+    norm_pix_loss: bool = False  # per-patch normalised MAE targets (see docs/tactile.md)
     noise_std: float = 0.02  # augmentation: additive noise on the scaled input
     checkpoint_every: int = 50  # steps
     probe_train: int = 4000  # corpus samples held out of pretraining for the probe

@@ -92,7 +92,7 @@ def test_loss_decreases_on_a_tiny_overfit_problem(setup):
     opt = torch.optim.AdamW(policy.parameters(), lr=3e-3)
     torch.manual_seed(0)
     first = np.mean([policy.compute_loss(batch).item() for _ in range(5)])
-    for _ in range(120):
+    for _ in range(80):
         loss = policy.compute_loss(batch)
         opt.zero_grad()
         loss.backward()
@@ -145,3 +145,18 @@ def test_shared_parts_start_identical_across_variants(setup):
 def test_per_channel_resfilm_alpha(setup):
     policy, _ = _make(setup, "ours", resfilm_alpha="per_channel")
     assert policy.fusion.alpha.shape == (16,) and not policy.fusion.alpha.any()
+
+
+def test_touch_enters_only_the_latest_steps(setup):
+    policy, data = _make(setup, "ours")
+    assert policy.config.tactile_obs_steps == 1
+    with torch.no_grad():
+        policy.fusion.alpha.fill_(1.0)  # open the gate so touch changes the output
+    obs = {k: v[0].numpy() for k, v in data.batch(torch.arange(20, 21)).items() if k != ACTION}
+    base = policy.predict(obs, seed=0)
+    older = {**obs, "observation.tactile": obs["observation.tactile"].copy()}
+    older["observation.tactile"][0] += 1.0
+    np.testing.assert_array_equal(policy.predict(older, seed=0), base)
+    latest = {**obs, "observation.tactile": obs["observation.tactile"].copy()}
+    latest["observation.tactile"][-1] += 1.0
+    assert not np.array_equal(policy.predict(latest, seed=0), base)
