@@ -190,6 +190,7 @@ stages:
         - stages/dataset.py
         - ocra_train/dataset.py
         - ocra_train/windows.py
+        - pipeline/actions.py
       params:
         - dataset
       outs:
@@ -207,6 +208,7 @@ stages:
         - models/tactile_encoder
         - stages/train.py
         - ocra_train
+        - pipeline/actions.py
       params:
         - policy
         - train
@@ -242,6 +244,7 @@ stages:
         - models/tactile_force
         - stages/evaluate.py
         - deploy
+        - pipeline/actions.py
         - sim
       params:
         - tasks.${key}

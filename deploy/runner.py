@@ -176,7 +176,7 @@ class Runner:
 
     def observation_step(self, obs) -> dict[str, np.ndarray]:
         from ocra_train.observation import POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, image_key
-        from ocra_train.actions import pose_to_state
+        from pipeline.actions import pose_to_state
 
         fr = obs["frame"]
         step = {POINT_CLOUD: fr.point_cloud, SCENE_CLOUD: fr.scene_cloud,

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ocra_train.actions import ACTION_DIM, STATE_DIM
+from pipeline.actions import ACTION_DIM, STATE_DIM
 from ocra_train.observation import POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, image_key
 
 POLICY_SCHEMA = "ocra.policy/1"
@@ -33,7 +33,7 @@ class PolicyConfig:
     n_obs_steps: int = 2
     horizon: int = 16
     n_action_steps: int = 8
-    action_mode: str = "relative"  # see ocra_train.actions
+    action_mode: str = "relative"  # see pipeline.actions
     action_dim: int = ACTION_DIM
     state_dim: int = STATE_DIM
     n_points: int = 128

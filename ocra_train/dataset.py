@@ -13,7 +13,7 @@ Output: one Zarr group laid out like Diffusion Policy's ReplayBuffer, with LeRob
     data/observation.scene_cloud   (F, n_scene_points, 3) float32
     data/observation.images.<cam>  (F, S, S, 3) uint8            S = dataset.image_size
     data/observation.tactile       (F, pads, 3, h, w) float16    (only when the task has tactile)
-    data/observation.state         (F, 9) float32                object pose (ocra_train.actions)
+    data/observation.state         (F, 9) float32                object pose (pipeline.actions)
     data/action                    (F, 10) float32               object motion + grip force
     meta/episode_ends              (E,) int64                    exclusive end frame of each episode
     stats/<key>/{min,max,mean,std} per-feature statistics of the TRAIN episodes only (also for
@@ -37,7 +37,7 @@ from pipeline import store
 from pipeline.formats import Episode, read_rig
 from pipeline.progress import progress_bar
 from pipeline.video import read_video
-from ocra_train.actions import actions_from_poses, pose_to_state, state_to_pose
+from pipeline.actions import actions_from_poses, pose_to_state, state_to_pose
 from ocra_train.config import DatasetParams
 from ocra_train.normalize import compute_stats
 from ocra_train.observation import ACTION, MOTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, image_key, resize_rgb

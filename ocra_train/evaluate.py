@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from pipeline.geometry.se3 import rot6d_to_matrix, rotation_distance_deg
-from ocra_train.actions import FORCE, ROTATION, TRANSLATION
+from pipeline.actions import FORCE, ROTATION, TRANSLATION
 from ocra_train.observation import ACTION
 from ocra_train.policy import DiffusionPolicy
 from ocra_train.windows import PolicyDataset

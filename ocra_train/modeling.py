@@ -3,7 +3,7 @@
 deploy/ imports this module (or `ocra_train.load_policy`) and never the training code.
 """
 
-from ocra_train.actions import ACTION_DIM, STATE_DIM, actions_to_poses, pose_to_state, state_to_pose
+from pipeline.actions import ACTION_DIM, STATE_DIM, actions_to_poses, pose_to_state, state_to_pose
 from ocra_train.configuration import PolicyConfig
 from ocra_train.export import load_policy
 from ocra_train.observation import (

@@ -8,7 +8,7 @@ One observation step, as the dataset stores it and `DiffusionPolicy.predict` tak
     observation.images.<cam>    (H, W, 3) uint8 RGB; resized to the policy's image_size if needed
     observation.tactile         (pads, 3, h, w) float32 force field per pad (left, right),
                                 channels (normal, shear_x, shear_y), newtons per cell
-    observation.state           (9,) float32    object pose: translation + 6D rotation (ocra_train.actions)
+    observation.state           (9,) float32    object pose: translation + 6D rotation (pipeline.actions)
 
 Resizing lives here so training frames and deployment frames go through the same code.
 """

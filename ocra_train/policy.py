@@ -19,7 +19,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ocra_train.actions import actions_to_poses
+from pipeline.actions import actions_to_poses
 from ocra_train.configuration import PolicyConfig
 from ocra_train.models.fusion import make_fusion
 from ocra_train.models.point_encoder import PointCloudEncoder
@@ -53,7 +53,7 @@ def _rot6d_to_matrix(r6: torch.Tensor) -> torch.Tensor:
 
 def observed_motion(states: torch.Tensor) -> torch.Tensor:
     """States (B, S, 9) -> motion between consecutive steps (B, S-1, 9) in relative-action layout
-    [p_{k+1} - p_k, rot6d(R_{k+1} R_k^T)] (ocra_train.actions)."""
+    [p_{k+1} - p_k, rot6d(R_{k+1} R_k^T)] (pipeline.actions)."""
     R = _rot6d_to_matrix(states[..., 3:9])
     dR = R[:, 1:] @ R[:, :-1].transpose(-1, -2)
     dp = states[:, 1:, :3] - states[:, :-1, :3]

@@ -68,6 +68,28 @@ def _f(*v: float) -> str:
     return " ".join(f"{float(x):.6g}" for x in v)
 
 
+def finger_xml(p: str, side: str, sign: float, pad_material: str) -> str:
+    """One finger with its tactile pad: the same geometry, friction and pad frame on every
+    gripper, so tactile readings and grasp offsets mean the same on the demonstrator's tool
+    and the robot's. sign -1: left finger (at -x), +1: right; joint q = pad-surface distance
+    from the centre."""
+    px, py, pz = PAD_HALF
+    fx, fy, fz = FINGER_HALF
+    site_axes = "0 0 -1 0 1 0" if sign < 0 else "0 0 -1 0 -1 0"
+    return f"""
+      <body name="{p}finger_{side}" gravcomp="1">
+        <joint name="{p}finger_{side}" type="slide" axis="{_f(sign, 0, 0)}" range="0 {FINGER_TRAVEL}"
+               damping="10" armature="0.002"/>
+        <inertial pos="{_f(sign * 0.009, 0, 0.02)}" mass="0.03" diaginertia="2e-5 2e-5 5e-6"/>
+        <geom name="{p}finger_{side}" type="box" size="{_f(fx, fy, fz)}"
+              pos="{_f(sign * (2 * px + fx), 0, fz - 0.022)}" material="{p}metal"/>
+        <geom name="{p}pad_{side}" type="box" size="{_f(px, py, pz)}" pos="{_f(sign * px, 0, 0)}"
+              material="{pad_material}" condim="4" friction="1.2 0.02 0.0005" solref="0.01 1"
+              solimp="0.95 0.99 0.001"/>
+        <site name="{p}pad_{side}" pos="0 0 0" xyaxes="{site_axes}" size="0.003" group="5"/>
+      </body>"""
+
+
 def demonstrator_gripper(rng: np.random.Generator, start_pos, start_quat,
                          prefix: str = "demo_") -> GripperParts:
     """The hand-held demonstration tool: a grey two-finger gripper with soft dark pads, a
@@ -79,24 +101,6 @@ def demonstrator_gripper(rng: np.random.Generator, start_pos, start_quat,
     grey = 0.42 + 0.08 * rng.random()
     tool = (grey, grey, grey + 0.03)
     dark = (0.12, 0.12, 0.13)
-    px, py, pz = PAD_HALF
-    fx, fy, fz = FINGER_HALF
-
-    def finger(side: str, sign: float) -> str:
-        # sign -1: left finger (at -x), +1: right finger. Joint q = pad-surface distance from centre.
-        site_axes = "0 0 -1 0 1 0" if sign < 0 else "0 0 -1 0 -1 0"
-        return f"""
-      <body name="{p}finger_{side}" gravcomp="1">
-        <joint name="{p}finger_{side}" type="slide" axis="{_f(sign, 0, 0)}" range="0 {FINGER_TRAVEL}"
-               damping="10" armature="0.002"/>
-        <inertial pos="{_f(sign * 0.009, 0, 0.02)}" mass="0.03" diaginertia="2e-5 2e-5 5e-6"/>
-        <geom name="{p}finger_{side}" type="box" size="{_f(fx, fy, fz)}"
-              pos="{_f(sign * (2 * px + fx), 0, fz - 0.022)}" material="{p}metal"/>
-        <geom name="{p}pad_{side}" type="box" size="{_f(px, py, pz)}" pos="{_f(sign * px, 0, 0)}"
-              material="{p}rubber" condim="4" friction="1.2 0.02 0.0005" solref="0.01 1"
-              solimp="0.95 0.99 0.001"/>
-        <site name="{p}pad_{side}" pos="0 0 0" xyaxes="{site_axes}" size="0.003" group="5"/>
-      </body>"""
 
     assets = f"""
     <material name="{p}metal" rgba="{_f(*tool, 1)}" specular="0.4" shininess="0.5"/>
@@ -131,8 +135,8 @@ def demonstrator_gripper(rng: np.random.Generator, start_pos, start_quat,
             material="{p}skin" {vis}/>
       <geom name="{p}sleeve" type="capsule" fromto="{_f(0, 0.27, 0.335, 0, 0.55, 0.49)}" size="0.046"
             material="{p}sleeve" {vis}/>
-      {finger("left", -1.0)}
-      {finger("right", 1.0)}
+      {finger_xml(p, "left", -1.0, f"{p}rubber")}
+      {finger_xml(p, "right", 1.0, f"{p}rubber")}
     </body>"""
 
     equality = f"""

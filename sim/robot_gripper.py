@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.grippers import FINGER_HALF, FINGER_TRAVEL, PAD_HALF, GripperParts, GripperSpec, _f
+from sim.grippers import FINGER_TRAVEL, GripperParts, GripperSpec, _f, finger_xml
 
 ROBOT_KP = 1500.0  # N/m finger position servo
 ROBOT_FORCE_LIMIT = 25.0  # N per finger (the gripper's rating)
@@ -21,24 +21,6 @@ def robot_gripper(rng: np.random.Generator, start_pos, start_quat, prefix: str =
     """A dark anodised parallel gripper: the demonstrator's pads and finger layout (so the
     tactile pads and TCP frame are the same), a boxy housing and a flange, no hand or arm."""
     p = prefix
-    px, py, pz = PAD_HALF
-    fx, fy, fz = FINGER_HALF
-
-    def finger(side: str, sign: float) -> str:
-        site_axes = "0 0 -1 0 1 0" if sign < 0 else "0 0 -1 0 -1 0"
-        return f"""
-      <body name="{p}finger_{side}" gravcomp="1">
-        <joint name="{p}finger_{side}" type="slide" axis="{_f(sign, 0, 0)}" range="0 {FINGER_TRAVEL}"
-               damping="10" armature="0.002"/>
-        <inertial pos="{_f(sign * 0.009, 0, 0.02)}" mass="0.03" diaginertia="2e-5 2e-5 5e-6"/>
-        <geom name="{p}finger_{side}" type="box" size="{_f(fx, fy, fz)}"
-              pos="{_f(sign * (2 * px + fx), 0, fz - 0.022)}" material="{p}metal"/>
-        <geom name="{p}pad_{side}" type="box" size="{_f(px, py, pz)}" pos="{_f(sign * px, 0, 0)}"
-              material="{p}pad" condim="4" friction="1.2 0.02 0.0005" solref="0.01 1"
-              solimp="0.95 0.99 0.001"/>
-        <site name="{p}pad_{side}" pos="0 0 0" xyaxes="{site_axes}" size="0.003" group="5"/>
-      </body>"""
-
     vis = 'contype="0" conaffinity="0"'
     assets = f"""
     <material name="{p}metal" rgba=".24 .25 .28 1" specular="0.8" shininess="0.9"/>
@@ -55,8 +37,8 @@ def robot_gripper(rng: np.random.Generator, start_pos, start_quat, prefix: str =
       <geom name="{p}stripe" type="box" size="0.0362 0.0342 0.004" pos="0 0 0.14" material="{p}accent" {vis}/>
       <geom name="{p}flange" type="cylinder" size="0.04 0.012" pos="0 0 0.164" material="{p}metal" {vis}/>
       <geom name="{p}link" type="cylinder" size="0.032 0.08" pos="0 0 0.256" material="{p}accent" {vis}/>
-      {finger("left", -1.0)}
-      {finger("right", 1.0)}
+      {finger_xml(p, "left", -1.0, f"{p}pad")}
+      {finger_xml(p, "right", 1.0, f"{p}pad")}
     </body>"""
     equality = f"""
     <weld name="{p}weld" body1="{p}mocap" body2="{p}hand" relpose="0 0 0 1 0 0 0"

@@ -14,7 +14,6 @@ directions, medians), empty_frames (summed), n_manipulated_mean.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,11 +22,10 @@ import typer
 from pipeline import store
 from pipeline.clouds.config import CloudsParams
 from pipeline.clouds.fuse import frame_clouds, voxel_downsample
-from pipeline.config import ParamsError, load_section
-from pipeline.formats import Episode, FormatError, Rig, read_rig
-from pipeline.tasks import metrics_path, raw_dir, stage_dir
-from pipeline.video import VideoError
-from stages.common import EpisodeJob, aggregate, run_episodes, with_metrics
+from pipeline.config import load_section
+from pipeline.formats import Episode, Rig, read_rig
+from pipeline.tasks import stage_dir
+from stages.common import EpisodeJob, aggregate, run_episodes, task_main, with_metrics
 
 STAGE = "clouds"
 
@@ -185,14 +183,7 @@ def run(raw: Path, out_dir: Path, params: CloudsParams | None = None, workers: i
 
 def main(task: str = typer.Option(..., help="task name from params.yaml"),
          workers: int = typer.Option(None, help="episodes in parallel (default: one per core)")) -> None:
-    try:
-        params = load_section(STAGE)
-        metrics = run(raw_dir(task), stage_dir(STAGE, task), params, workers,
-                      depth_dir=stage_dir("depth", task), masks_dir=stage_dir("masks", task))
-    except (ParamsError, CloudsError, FormatError, VideoError) as e:
-        raise SystemExit(f"error: {e}") from None
-    store.write_json_metrics(metrics_path(STAGE, task), metrics)
-    print(f"{stage_dir(STAGE, task)}: clouds for {metrics['episodes']} episode(s)", file=sys.stderr)
+    task_main(STAGE, task, run, (CloudsError,), upstream=('depth', 'masks'), workers=workers)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ metrics saved in that manifest, so a re-run after a crash only redoes what is mi
 from __future__ import annotations
 
 import json
+import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,8 +18,11 @@ from typing import Any
 import numpy as np
 
 from pipeline import store
+from pipeline.config import ParamsError, load_section
 from pipeline.executor import run_map
-from pipeline.formats import Episode, list_episodes
+from pipeline.formats import Episode, FormatError, list_episodes
+from pipeline.tasks import metrics_path, raw_dir, stage_dir
+from pipeline.video import VideoError
 
 
 @dataclass(frozen=True)
@@ -103,3 +107,19 @@ def aggregate(per_episode: list[dict], how: Mapping[str, str] | None = None) -> 
         out[k] = float({"mean": np.mean, "sum": np.sum, "median": np.median, "max": np.max}[op](arr))
     out["episodes"] = len(per_episode)
     return out
+
+
+def task_main(stage: str, task: str, run: Callable[..., dict], errors: tuple[type[Exception], ...] = (),
+              upstream: tuple[str, ...] = (), workers: int | None = None) -> dict:
+    """The body of a per-episode stage's command: run it on one task with its params section,
+    reading the `upstream` stages' folders (passed as `<stage>_dir=`), write
+    metrics/<stage>/<task>.json and say what was done. Bad input (a params, format or video
+    error, or one of `errors`) exits with its message, which names the file and field."""
+    try:
+        folders = {f"{up}_dir": stage_dir(up, task) for up in upstream}
+        metrics = run(raw_dir(task), stage_dir(stage, task), load_section(stage), workers, **folders)
+    except (ParamsError, FormatError, VideoError, *errors) as e:
+        raise SystemExit(f"error: {e}") from None
+    store.write_json_metrics(metrics_path(stage, task), metrics)
+    print(f"{stage_dir(stage, task)}: {stage} for {metrics['episodes']} episode(s)", file=sys.stderr)
+    return metrics

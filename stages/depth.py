@@ -11,21 +11,18 @@ explicit folders, for `ocra perceive`.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import typer
 
 from pipeline import store
-from pipeline.config import ParamsError, load_section
+from pipeline.config import load_section
 from pipeline.depth import DepthError, estimate_depth, make_depth_backend, read_frames
 from pipeline.depth.config import DepthParams
 from pipeline.depth.metrics import episode_depth_metrics
-from pipeline.formats import Episode, FormatError, read_rig
-from pipeline.tasks import metrics_path, raw_dir, stage_dir
-from pipeline.video import VideoError
-from stages.common import EpisodeJob, aggregate, run_episodes, with_metrics
+from pipeline.formats import Episode, read_rig
+from stages.common import EpisodeJob, aggregate, run_episodes, task_main, with_metrics
 
 STAGE = "depth"
 _BACKENDS: dict[str, object] = {}  # per worker process: VGGT weights load once, not per episode
@@ -104,13 +101,7 @@ def run(raw: Path, out_dir: Path, params: DepthParams | None = None, workers: in
 
 def main(task: str = typer.Option(..., help="task name from params.yaml"),
          workers: int = typer.Option(None, help="episodes in parallel (default: one per core)")) -> None:
-    try:
-        params = load_section(STAGE)
-        metrics = run(raw_dir(task), stage_dir(STAGE, task), params, workers)
-    except (ParamsError, DepthError, FormatError, VideoError) as e:
-        raise SystemExit(f"error: {e}") from None
-    store.write_json_metrics(metrics_path(STAGE, task), metrics)
-    print(f"{stage_dir(STAGE, task)}: depth for {metrics['episodes']} episode(s)", file=sys.stderr)
+    task_main(STAGE, task, run, (DepthError,), workers=workers)
 
 
 if __name__ == "__main__":

@@ -12,20 +12,18 @@ for `ocra perceive`.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import typer
 
 from pipeline import store
-from pipeline.config import ParamsError, load_section
-from pipeline.formats import Episode, FormatError, read_rig
+from pipeline.config import load_section
+from pipeline.formats import Episode, read_rig
 from pipeline.masks.backends import MaskError, make_segmenter, segment_episode
 from pipeline.masks.config import MaskParams
 from pipeline.masks.metrics import mask_metrics
-from pipeline.tasks import metrics_path, raw_dir, stage_dir
-from pipeline.video import VideoError, read_video
-from stages.common import EpisodeJob, aggregate, run_episodes, with_metrics
+from pipeline.video import read_video
+from stages.common import EpisodeJob, aggregate, run_episodes, task_main, with_metrics
 
 STAGE = "masks"
 TARGETS = {"iou_manipulated_min": 0.9}  # issue 3, default simulated Stack demos
@@ -92,13 +90,7 @@ def run(raw: Path, out_dir: Path, params: MaskParams | None = None, workers: int
 
 def main(task: str = typer.Option(..., help="task name from params.yaml"),
          workers: int = typer.Option(None, help="episodes in parallel (default: one per core)")) -> None:
-    try:
-        params = load_section(STAGE)
-        metrics = run(raw_dir(task), stage_dir(STAGE, task), params, workers)
-    except (ParamsError, MaskError, FormatError, VideoError) as e:
-        raise SystemExit(f"error: {e}") from None
-    store.write_json_metrics(metrics_path(STAGE, task), metrics)
-    print(f"{stage_dir(STAGE, task)}: masks for {metrics['episodes']} episode(s)", file=sys.stderr)
+    task_main(STAGE, task, run, (MaskError,), workers=workers)
 
 
 if __name__ == "__main__":

@@ -17,21 +17,20 @@ truth.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import typer
 
 from pipeline import store
-from pipeline.config import ParamsError, load_section
-from pipeline.formats import Episode, FormatError
+from pipeline.config import load_section
+from pipeline.formats import Episode
 from pipeline.registration.config import TrajectoryParams
 from pipeline.registration.metrics import (moving_steps, off_axis_rotation_errors, read_truth_object_poses,
                                            read_truth_symmetry_axis, step_errors, trajectory_metrics)
 from pipeline.registration.track import TrajectoryError, manipulated_points, track_clouds
-from pipeline.tasks import metrics_path, raw_dir, stage_dir
-from stages.common import EpisodeJob, aggregate, run_episodes, with_metrics
+from pipeline.tasks import stage_dir
+from stages.common import EpisodeJob, aggregate, run_episodes, task_main, with_metrics
 
 STAGE = "trajectories"
 # issue 3 targets (default simulated Stack demos)
@@ -129,14 +128,7 @@ def run(raw: Path, out_dir: Path, params: TrajectoryParams | None = None, worker
 
 def main(task: str = typer.Option(..., help="task name from params.yaml"),
          workers: int = typer.Option(None, help="episodes in parallel (default: one per core)")) -> None:
-    try:
-        params = load_section(STAGE)
-        metrics = run(raw_dir(task), stage_dir(STAGE, task), params, workers,
-                      clouds_dir=stage_dir("clouds", task))
-    except (ParamsError, TrajectoryError, FormatError) as e:
-        raise SystemExit(f"error: {e}") from None
-    store.write_json_metrics(metrics_path(STAGE, task), metrics)
-    print(f"{stage_dir(STAGE, task)}: trajectories for {metrics['episodes']} episode(s)", file=sys.stderr)
+    task_main(STAGE, task, run, (TrajectoryError,), upstream=('clouds',), workers=workers)
 
 
 if __name__ == "__main__":

@@ -1,5 +1,5 @@
-"""Object motion -> gripper motion: action layout, relative/absolute decoding, grasp offset and
-the frame chain world -> robot base."""
+"""Object motion -> gripper motion: grasp offset, the frame chain world -> robot base, and the
+receding-horizon window. (The action layout itself: tests/pipeline/test_actions.py.)"""
 
 from __future__ import annotations
 
@@ -7,18 +7,14 @@ import numpy as np
 import pytest
 
 from deploy.control import (
-    ACTION_LAYOUT,
-    ActionLayout,
     ObjectTarget,
     ObjectToGripper,
-    apply_world_delta,
-    decode_actions,
-    encode_actions,
     execution_window,
     gripper_pose_in_base,
     measure_grasp_offset,
 )
-from pipeline.geometry.se3 import is_valid_T, make_T, matrix_to_rot6d, so3_exp
+from pipeline.actions import apply_world_delta
+from pipeline.geometry.se3 import make_T, so3_exp
 
 
 def Rz(deg: float) -> np.ndarray:
@@ -27,68 +23,6 @@ def Rz(deg: float) -> np.ndarray:
 
 def Rx(deg: float) -> np.ndarray:
     return so3_exp([np.radians(deg), 0.0, 0.0])
-
-
-def random_trajectory(rng, n: int) -> np.ndarray:
-    """A smooth-ish object trajectory: n poses, a few mm and degrees apart."""
-    T = [make_T(so3_exp(rng.normal(size=3)), rng.normal(size=3) * 0.2)]
-    for _ in range(n - 1):
-        step = make_T(so3_exp(rng.normal(size=3) * 0.05), np.zeros(3))
-        T.append(make_T(step[:3, :3] @ T[-1][:3, :3], T[-1][:3, 3] + rng.normal(size=3) * 0.01))
-    return np.stack(T)
-
-
-def test_layout_is_the_documented_vector():
-    L = ACTION_LAYOUT
-    assert L.dim == 10 and len(L.names) == 10
-    assert (L.translation, L.rotation, L.force) == (slice(0, 3), slice(3, 9), slice(9, 10))
-    a = np.arange(20.0).reshape(2, 10)
-    t, r6, f = L.split(a)
-    assert t.shape == (2, 3) and r6.shape == (2, 6) and f.shape == (2,)
-    np.testing.assert_array_equal(L.join(t, r6, f), a)
-    with pytest.raises(ValueError, match="10 entries"):
-        L.split(np.zeros(9))
-    with pytest.raises(ValueError, match="sizes"):
-        ActionLayout(n_force=2)
-
-
-@pytest.mark.parametrize("mode", ["relative", "absolute"])
-def test_encode_then_decode_reproduces_the_trajectory(mode):
-    T = random_trajectory(np.random.default_rng(0), 9)
-    forces = np.linspace(2.0, 6.0, 8)
-    actions = encode_actions(T, forces, mode=mode)
-    assert actions.shape == (8, 10)
-    targets = decode_actions(actions, T[0], mode=mode)
-    got = np.stack([t.T_world_object for t in targets])
-    np.testing.assert_allclose(got, T[1:], atol=1e-9)
-    np.testing.assert_allclose([t.grip_force_n for t in targets], forces)
-
-
-def test_relative_rotation_turns_about_the_object_not_the_world_origin():
-    T = make_T(np.eye(3), [0.5, 0.2, 0.1])
-    action = ACTION_LAYOUT.join([0.0, 0.0, 0.0], matrix_to_rot6d(Rz(90)), 3.0)
-    (target,) = decode_actions(action, T, mode="relative")
-    np.testing.assert_allclose(target.T_world_object[:3, 3], [0.5, 0.2, 0.1], atol=1e-12)
-    np.testing.assert_allclose(target.T_world_object[:3, :3], Rz(90), atol=1e-12)
-
-
-def test_relative_steps_chain_and_translate_in_world_axes():
-    T0 = make_T(Rz(90), [0.1, 0.0, 0.0])  # object rotated: its x axis is world y
-    step = ACTION_LAYOUT.join([0.01, 0.0, 0.0], matrix_to_rot6d(np.eye(3)), 1.0)
-    targets = decode_actions(np.stack([step, step, step]), T0)
-    # world-frame deltas: x grows by 1 cm per step whatever the object's orientation
-    np.testing.assert_allclose([t.T_world_object[0, 3] for t in targets], [0.11, 0.12, 0.13], atol=1e-12)
-    np.testing.assert_allclose([t.T_world_object[1, 3] for t in targets], 0.0, atol=1e-12)
-
-
-def test_decode_orthonormalises_raw_network_rotations_and_rejects_nan():
-    raw = np.array([[0.0, 0.0, 0.0, 1.3, 0.1, 0.0, 0.2, 0.9, 0.05, 2.0]])
-    (target,) = decode_actions(raw, np.eye(4))
-    assert is_valid_T(target.T_world_object)
-    with pytest.raises(ValueError, match="NaN"):
-        decode_actions(np.full((1, 10), np.nan), np.eye(4))
-    with pytest.raises(ValueError, match="mode"):
-        decode_actions(raw, np.eye(4), mode="sideways")
 
 
 def test_gripper_target_in_base_frame_by_hand():

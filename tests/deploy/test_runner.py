@@ -91,7 +91,7 @@ class ScriptedPolicy:
         return a
 
     def actions_to_poses(self, T_now, actions):
-        from ocra_train.actions import actions_to_poses
+        from pipeline.actions import actions_to_poses
 
         return actions_to_poses(T_now, actions, "relative")
 
@@ -241,7 +241,7 @@ class OraclePolicy:
         return a
 
     def actions_to_poses(self, T_now, actions):
-        from ocra_train.actions import actions_to_poses
+        from pipeline.actions import actions_to_poses
 
         return actions_to_poses(T_now, actions, "relative")
 

@@ -6,37 +6,12 @@ import numpy as np
 import pytest
 import torch
 
-from ocra_train.actions import actions_from_poses, actions_to_poses, pose_to_state, state_to_pose
 from ocra_train.dataset import split_episodes
 from ocra_train.normalize import compute_stats
 from ocra_train.observation import ACTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, image_key
 from ocra_train.synthetic import build_synthetic_dataset
 from ocra_train.windows import PolicyDataset, open_dataset, read_stats, window_indices
 from pipeline import store
-from pipeline.geometry.se3 import make_T, so3_exp
-
-
-def _poses(T=12):
-    rng = np.random.default_rng(0)
-    out, R, p = [], np.eye(3), np.zeros(3)
-    for _ in range(T):
-        out.append(make_T(R, p))
-        R, p = so3_exp(rng.normal(0, 0.1, 3)) @ R, p + rng.normal(0, 0.01, 3)
-    return np.stack(out)
-
-
-@pytest.mark.parametrize("mode", ["relative", "absolute"])
-def test_actions_reproduce_the_trajectory(mode):
-    poses = _poses()
-    force = np.linspace(0, 5, len(poses))
-    a = actions_from_poses(poses, force, mode)
-    assert a.shape == (len(poses), 10)
-    targets, f = actions_to_poses(poses[0], a[:-1], mode)
-    np.testing.assert_allclose(targets, poses[1:], atol=1e-5)  # float32 actions
-    np.testing.assert_allclose(f, force[1:], atol=1e-5)
-    last, _ = actions_to_poses(poses[-1], a[-1:], mode)
-    np.testing.assert_allclose(last[0], poses[-1], atol=1e-5)  # the last frame holds still
-    np.testing.assert_allclose(state_to_pose(pose_to_state(poses)), poses, atol=1e-9)
 
 
 def test_split_is_by_episode_and_deterministic():

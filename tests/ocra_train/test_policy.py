@@ -122,7 +122,7 @@ def test_policy_config_round_trip(setup):
 
 
 def test_observed_motion_matches_the_relative_action_layout():
-    from ocra_train.actions import actions_from_poses, pose_to_state
+    from pipeline.actions import actions_from_poses, pose_to_state
     from ocra_train.policy import observed_motion
     from pipeline.geometry.se3 import make_T, so3_exp
 

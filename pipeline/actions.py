@@ -15,7 +15,9 @@ end of an episode (the window padding) means "hold still".
 
 State (9 values): [p_t (3), rot6d(R_t) (6)], the object's current pose.
 
-Pure numpy: deploy uses these to turn a predicted chunk into target object poses.
+Pure numpy, and the one definition of the layout: the dataset builds its actions with
+:func:`actions_from_poses`, the policy and deploy turn a predicted chunk into target object
+poses with :func:`actions_to_poses`.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ STATE_DIM = 9
 TRANSLATION = slice(0, 3)
 ROTATION = slice(3, 9)
 FORCE = 9
+ACTION_NAMES = ("dx", "dy", "dz", "r6_0", "r6_1", "r6_2", "r6_3", "r6_4", "r6_5", "grip_force_n")
 
 
 def pose_to_state(T_world_object) -> np.ndarray:
@@ -42,6 +45,20 @@ def state_to_pose(state) -> np.ndarray:
     return make_T(rot6d_to_matrix(s[..., 3:9]), s[..., :3])
 
 
+def apply_world_delta(T_world_object, d_translation, dR) -> np.ndarray:
+    """One relative step: translate by ``d`` in world axes, rotate by ``dR`` (world axes)
+    about the object's own origin. Batched on leading dimensions."""
+    T = np.asarray(T_world_object, dtype=np.float64)
+    R = np.asarray(dR, dtype=np.float64) @ T[..., :3, :3]
+    return make_T(R, T[..., :3, 3] + np.asarray(d_translation, dtype=np.float64))
+
+
+def world_delta(T_now, T_next) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse of :func:`apply_world_delta`: (d, dR) taking ``T_now`` to ``T_next``."""
+    T_now, T_next = np.asarray(T_now, dtype=np.float64), np.asarray(T_next, dtype=np.float64)
+    return T_next[..., :3, 3] - T_now[..., :3, 3], T_next[..., :3, :3] @ np.swapaxes(T_now[..., :3, :3], -1, -2)
+
+
 def actions_from_poses(poses, grip_force, mode: str = "relative") -> np.ndarray:
     """Per-frame actions (T, 10) from an episode's object poses (T, 4, 4) and grip force (T,)."""
     poses = np.asarray(poses, dtype=np.float64)
@@ -51,8 +68,7 @@ def actions_from_poses(poses, grip_force, mode: str = "relative") -> np.ndarray:
     nxt = np.concatenate([poses[1:], poses[-1:]])  # the last frame stays where it is
     f_next = np.concatenate([force[1:], force[-1:]])
     if mode == "relative":
-        dp = nxt[:, :3, 3] - poses[:, :3, 3]
-        dR = nxt[:, :3, :3] @ np.swapaxes(poses[:, :3, :3], -1, -2)
+        dp, dR = world_delta(poses, nxt)
     elif mode == "absolute":
         dp, dR = nxt[:, :3, 3], nxt[:, :3, :3]
     else:
@@ -66,16 +82,19 @@ def actions_to_poses(T_world_object_now, actions, mode: str = "relative") -> tup
     relative actions are integrated from the current pose; the 6D rotation is re-orthonormalised
     (Gram-Schmidt), so a slightly off prediction still gives a valid rotation.
     """
-    a = np.asarray(actions, dtype=np.float64)
+    a = np.atleast_2d(np.asarray(actions, dtype=np.float64))
+    if a.shape[-1] != ACTION_DIM:
+        raise ValueError(f"action vectors must have {ACTION_DIM} entries {ACTION_NAMES}, got {a.shape[-1]}")
+    # non-finite values pass through: deploy's safety monitor stops on a non-finite target
     T = np.asarray(T_world_object_now, dtype=np.float64)
     R_step = rot6d_to_matrix(a[:, ROTATION])
     if mode == "absolute":
         return make_T(R_step, a[:, TRANSLATION]), a[:, FORCE].copy()
     if mode != "relative":
         raise ValueError(f"unknown action mode {mode!r}; use relative or absolute")
+    if T.shape != (4, 4):
+        raise ValueError(f"T_world_object_now: expected a (4, 4) transform, got shape {T.shape}")
     out = np.empty((len(a), 4, 4))
-    R, p = T[:3, :3], T[:3, 3]
     for i in range(len(a)):
-        R, p = R_step[i] @ R, p + a[i, TRANSLATION]
-        out[i] = make_T(R, p)
+        T = out[i] = apply_world_delta(T, a[i, TRANSLATION], R_step[i])
     return out, a[:, FORCE].copy()
