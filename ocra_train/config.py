@@ -27,6 +27,11 @@ VARIANTS: dict[str, dict[str, str]] = {
     "ours_wo_pretrain": {"tactile": "scratch"},  # same ViT, random init
     "ours_wo_fusion": {"fusion": "concat"},  # concatenation instead of ResFiLM
 }
+# How the paper's tables name them.
+VARIANT_TITLES: dict[str, str] = {
+    "ours": "Ours", "dp_rgb": "DP (RGB)", "dp_wo_oc": "DP (w/o OC)", "ours_wo_tactile": "Ours w/o tactile",
+    "ours_wo_pretrain": "Ours w/o pretrain", "ours_wo_fusion": "Ours w/o fusion",
+}
 
 
 @section("dataset")

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
+from ocra_train.config import VARIANT_TITLES
 from pipeline import store
 from pipeline.config import ParamsError, load_section
 from pipeline.tasks import metrics_path, task_spec
@@ -32,9 +33,6 @@ from pipeline.tasks import metrics_path, task_spec
 STAGE = "evaluate"
 OUTCOMES = ("success", "process_failure", "outcome_failure")
 SERIES = ("step_ms", "step_cpu_ms", "perceive_ms", "policy_ms")  # per step; not written to trials.json
-VARIANT_TITLES = {"ours": "Ours", "dp_rgb": "DP (RGB)", "dp_wo_oc": "DP (w/o OC)",
-                  "ours_wo_tactile": "Ours w/o tactile", "ours_wo_pretrain": "Ours w/o pretrain",
-                  "ours_wo_fusion": "Ours w/o fusion"}
 
 
 def frozen_dir(task: str) -> Path:

@@ -12,6 +12,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
+from ocra_train.config import VARIANT_TITLES
 from pipeline.tasks import load_tasks, raw_dir
 from pipeline.validate import validate
 
@@ -46,6 +47,24 @@ def main() -> None:
         for k, v in _flatten(data).items():
             mt.add_row(k, _fmt(v))
         console.print(mt)
+    for task in tasks:
+        table = closed_loop_table(task)
+        if table is not None:
+            console.print(table)
+
+
+def closed_loop_table(task: str) -> Table | None:
+    """The paper's Success / Proc. Fail. / Out. Fail. table of one task, last in the summary."""
+    path = Path("metrics") / "evaluate" / f"{task}.json"
+    if not path.is_file():
+        return None
+    t = Table(title=f"closed loop: {task} (reports/evaluate/{task}.md, videos in reports/evaluate/{task}/)")
+    for col in ("Method", "Success", "Proc. Fail.", "Out. Fail.", "Trials"):
+        t.add_column(col, justify="left" if col == "Method" else "right")
+    for variant, m in json.loads(path.read_text()).items():
+        t.add_row(VARIANT_TITLES.get(variant, variant), f"{m['success']:.0%}", f"{m['process_failure']:.0%}",
+                  f"{m['outcome_failure']:.0%}", str(m["trials"]))
+    return t
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:
