@@ -314,4 +314,5 @@ evaluate:
   camera_override: null
   max_trial_s: 30.0
   video: true
+  workers: null
 

@@ -246,8 +246,13 @@ class EvaluateParams:
     camera_override: CameraOverride | None = None
     max_trial_s: float = 30.0
     video: bool = True
+    # trials in parallel, one process each (single-threaded torch); null = one per core
+    # (OCRA_WORKERS overrides). Outcomes don't depend on it: a trial runs on the simulator's clock.
+    workers: int | None = None
 
     def __post_init__(self) -> None:
+        if self.workers is not None and self.workers < 1:
+            raise ValueError(f"workers: must be >= 1 or null, got {self.workers}")
         if self.trials < 1:
             raise ValueError(f"trials: must be >= 1, got {self.trials}")
         if self.seed_offset < 1:

@@ -8,6 +8,7 @@ whose seeds are disjoint from the demonstrations' (``EvaluateParams.trial_seeds`
 builds sim.robot_env.RobotWorld (``evaluate.camera_override`` replaces one camera), hands only
 its adapters and rig to deploy.runner.Runner with the frozen export
 (models/<task>/frozen/<variant>/), and classifies the end with sim.robot_env.truth_success.
+Trials run in parallel, one single-threaded process per core (``evaluate.workers``).
 
 Writes metrics/evaluate/<task>.json {variant: {success, process_failure, outcome_failure,
 trials}} (fractions), reports/evaluate/<task>/<variant>/trial_XX.mp4 (both cameras side by
@@ -20,6 +21,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -138,9 +140,45 @@ def table_markdown(task: str, metrics: dict, trials: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+@dataclass(frozen=True)
+class TrialJob:
+    task: str
+    variant: str
+    index: int
+    seed: int
+    model_dir: Path
+    params: object  # EvaluateParams
+    deploy_params: object
+    sim_cfg: object
+    video_path: Path | None
+
+
+_LOADED: dict = {}  # per process: frozen policies and the force model, loaded once
+
+
+def _cached(key, load):
+    if key not in _LOADED:
+        _LOADED[key] = load()
+    return _LOADED[key]
+
+
+def run_trial_job(job: TrialJob) -> dict:
+    """One trial in a worker process (module-level so the process pool can pickle it)."""
+    from deploy.runner import load_frozen
+
+    policy = _cached(("policy", str(job.model_dir)), lambda: load_frozen(job.model_dir))
+    force_model = _cached("force_model", _force_model_or_none)
+    t = run_trial(job.task, policy, job.seed, job.params, job.deploy_params, job.sim_cfg, force_model, job.video_path)
+    print(f"{job.task}/{job.variant} trial {job.index:02d} (seed {job.seed}): {t['outcome']} - {t['reason']} "
+          f"[{t['steps']} steps, {t['wall_s']:.0f} s]", file=sys.stderr)
+    return t
+
+
 def run(task: str, params=None, variants: list[str] | None = None, models: Path | None = None,
         metrics_file: Path | None = None, reports: Path | None = None, sim_cfg=None, deploy_params=None) -> dict:
-    from deploy.runner import load_frozen
+    """Every trial of every variant (in parallel: `evaluate.workers`), then metrics, trials.json
+    and the table. Trials are independent and seeded, so the results don't depend on scheduling."""
+    from pipeline.executor import run_map
     from sim.config import load_sim_config
 
     params = params or load_section(STAGE)
@@ -151,17 +189,17 @@ def run(task: str, params=None, variants: list[str] | None = None, models: Path 
     reports = Path(reports or reports_dir(task))
     metrics_file = Path(metrics_file or metrics_path(STAGE, task))
     sim_cfg = sim_cfg or load_sim_config()
-    force_model = _force_model_or_none()
+    deploy_params = deploy_params or load_section("deploy")
+    for name in names:  # fail before any trial if an export is missing
+        if not (models / name).is_dir():
+            raise FileNotFoundError(f"{models / name}: no frozen policy for variant {name!r} (run the export stage)")
+    jobs = [TrialJob(task, name, i, seed, models / name, params, deploy_params, sim_cfg,
+                     reports / name / f"trial_{i:02d}.mp4" if params.video else None)
+            for name in names for i, seed in enumerate(seeds)]
+    results = run_map(run_trial_job, jobs, workers=params.workers, desc=f"evaluate {task}")
     metrics, all_trials = {}, {}
     for name in names:
-        policy = load_frozen(models / name)
-        trials = []
-        for i, seed in enumerate(seeds):
-            video = reports / name / f"trial_{i:02d}.mp4" if params.video else None
-            t = run_trial(task, policy, seed, params, deploy_params, sim_cfg, force_model, video)
-            trials.append(t)
-            print(f"{task}/{name} trial {i:02d} (seed {seed}): {t['outcome']} - {t['reason']} "
-                  f"[{t['steps']} steps, {t['wall_s']:.0f} s]", file=sys.stderr)
+        trials = [t for job, t in zip(jobs, results) if job.variant == name]
         metrics[name] = summarize(trials)
         all_trials[name] = trials
         (reports / name).mkdir(parents=True, exist_ok=True)

@@ -40,3 +40,23 @@ def test_trial_seeds_never_overlap_demonstrations():
 
     with pytest.raises(ValueError, match="overlaps"):
         EvaluateParams(seed_offset=5).trial_seeds(0, 12)
+
+
+def test_parallel_trials_give_the_same_results_as_sequential_ones(tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    from deploy.bench import write_random_policy
+    from deploy.config import EvaluateParams
+    from sim.config import SimConfig
+    from stages.evaluate import run
+
+    write_random_policy(tmp_path / "models" / "ours", unet_dims=(16, 32), feature_dim=32, horizon=8,
+                        n_action_steps=4, num_inference_steps=3)
+    out = {}
+    for workers in (1, 2):
+        params = EvaluateParams(trials=2, max_trial_s=2.0, variants=["ours"], video=False, workers=workers)
+        reports = tmp_path / f"reports{workers}" / "stack"
+        run("stack", params, ["ours"], models=tmp_path / "models", metrics_file=tmp_path / f"m{workers}.json",
+            reports=reports, sim_cfg=SimConfig(distractors=(2, 2)))
+        trials = json.loads((reports / "ours" / "trials.json").read_text())
+        out[workers] = [(t["seed"], t["outcome"], t["reason"], t["steps"]) for t in trials]
+    assert out[1] == out[2] and [s for s, *_ in out[1]] == sorted({s for s, *_ in out[1]})
