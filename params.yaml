@@ -273,6 +273,7 @@ train:
   val_every: 250
   eval_stride: 2
   threads: 0
+  workers: null
   variants:
     default: [ours]
     stack: [ours, dp_rgb, dp_wo_oc]

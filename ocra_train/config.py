@@ -124,7 +124,10 @@ class TrainParams:
     log_every: int = 25  # steps between loss-curve points
     val_every: int = 250  # steps between validation losses
     eval_stride: int = 2  # offline evaluation predicts at every eval_stride-th held-out frame
-    threads: int = 0  # torch threads; 0 = all cores
+    threads: int = 0  # torch threads per variant; 0 = the cores divided among the workers
+    # variants trained at once, one process each; null = one per core (OCRA_WORKERS overrides).
+    # Small networks use one core each far better than two cores together.
+    workers: int | None = None
     # variants to train, per task name ("default" for the others); names from VARIANTS
     variants: dict[str, list[str]] = field(
         default_factory=lambda: {
@@ -139,6 +142,8 @@ class TrainParams:
             raise ValueError("steps, batch_size and lr must be positive")
         if "default" not in self.variants:
             raise ValueError("variants needs a 'default' entry")
+        if self.workers is not None and self.workers < 1:
+            raise ValueError(f"workers: must be >= 1 or null, got {self.workers}")
         for task, names in self.variants.items():
             unknown = [n for n in names if n not in VARIANTS]
             if unknown:

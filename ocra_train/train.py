@@ -126,7 +126,7 @@ def cache_tactile_features(policy: DiffusionPolicy, data: dict[str, torch.Tensor
 
 
 def run_hash(config: PolicyConfig, train: TrainParams, dataset_path: Path) -> str:
-    tp = {k: v for k, v in train.__dict__.items() if k not in ("variants", "threads", "checkpoint_every")}
+    tp = {k: v for k, v in train.__dict__.items() if k not in ("variants", "threads", "workers", "checkpoint_every")}
     return store.hash_params({"config": config.to_dict(), "train": tp, "dataset": store.hash_path(dataset_path)})
 
 

@@ -4,16 +4,20 @@
 
 Reads data/dataset/<task>.zarr (and policy.tactile_encoder for tactile variants). Writes
 models/<task>/train/<variant>/ (ocra_train/train.py; persistent, so a killed run resumes from
-its last checkpoint), metrics/train/<task>.json keyed by variant {action_trans_err_mm,
+its last checkpoint; variants train in parallel, one process per core: `train.workers`),
+metrics/train/<task>.json keyed by variant {action_trans_err_mm,
 action_rot_err_deg, action_force_err_n, train_wall_s, ...} on the held-out episodes, and
 plots/train/<task>/<variant>.csv + loss.png (DVC plots).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import os
 import shutil
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import typer
@@ -51,9 +55,28 @@ def evaluate_variant(run_dir: Path, dataset: Path, stride: int) -> dict:
     return metrics
 
 
+@dataclass(frozen=True)
+class VariantJob:
+    dataset: Path
+    run_dir: Path
+    policy: object  # PolicyParams
+    train: object  # TrainParams
+    task: str
+    variant: str
+
+
+def train_and_evaluate(job: VariantJob) -> tuple[dict, dict]:
+    """Train one variant (or find it trained) and evaluate it offline; runs in a worker process."""
+    from ocra_train.train import train_variant
+
+    summary = train_variant(job.dataset, job.run_dir, job.policy, job.train, job.task, job.variant)
+    return summary, evaluate_variant(job.run_dir, job.dataset, job.train.eval_stride)
+
+
 def run(task: str, dataset: Path, out_dir: Path, metrics_file: Path, plots: Path,
         policy=None, train=None, variants: list[str] | None = None) -> dict:
-    from ocra_train.train import plot_losses, train_variant
+    from ocra_train.train import plot_losses
+    from pipeline.executor import default_workers, run_map
 
     policy = policy if policy is not None else load_section("policy")
     train = train if train is not None else load_section("train")
@@ -63,10 +86,12 @@ def run(task: str, dataset: Path, out_dir: Path, metrics_file: Path, plots: Path
         for stale in out_dir.iterdir():
             if stale.is_dir() and stale.name not in names:
                 shutil.rmtree(stale)
+    workers = min(train.workers or default_workers(), len(names))
+    per_variant = dataclasses.replace(train, threads=train.threads or max(1, (os.cpu_count() or 1) // workers))
+    jobs = [VariantJob(Path(dataset), out_dir / name, policy, per_variant, task, name) for name in names]
+    done = run_map(train_and_evaluate, jobs, workers=workers, desc=f"train {task}: variants")
     results, curves = {}, {}
-    for name in names:
-        summary = train_variant(dataset, out_dir / name, policy, train, task, name)
-        errors = evaluate_variant(out_dir / name, Path(dataset), train.eval_stride)
+    for name, (summary, errors) in zip(names, done):
         results[name] = {**{k: errors.get(k) for k in METRIC_KEYS[:3]}, "train_wall_s": summary["train_wall_s"],
                          "final_val_loss": summary["final_val_loss"], "eval_windows": errors.get("eval_windows")}
         curves[name] = (summary["train_loss"], summary["val_loss"])
