@@ -256,7 +256,7 @@ policy:
   num_train_timesteps: 100
   num_inference_steps: 10
   beta_schedule: squaredcos_cap_v2
-  prediction_type: epsilon
+  prediction_type: sample
   clip_sample: true
 train:
   seed: 0

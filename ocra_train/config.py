@@ -82,7 +82,9 @@ class PolicyParams:
     num_train_timesteps: int = 100
     num_inference_steps: int = 10
     beta_schedule: str = "squaredcos_cap_v2"
-    prediction_type: Literal["epsilon", "sample"] = "epsilon"
+    # sample: the denoiser regresses the clean chunk. On the default Stack demos after 1000 steps
+    # it learned the observation -> action mapping and epsilon did not (docs/policy.md)
+    prediction_type: Literal["epsilon", "sample"] = "sample"
     clip_sample: bool = True
 
     def __post_init__(self) -> None:

@@ -53,7 +53,7 @@ class PolicyConfig:
     num_train_timesteps: int = 100
     num_inference_steps: int = 10
     beta_schedule: str = "squaredcos_cap_v2"
-    prediction_type: str = "epsilon"
+    prediction_type: str = "sample"
     clip_sample: bool = True
 
     def __post_init__(self) -> None:
