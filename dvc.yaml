@@ -141,6 +141,7 @@ stages:
       deps:
         - data/raw/${key}
         - stages/tactile_flow.py
+        - stages/common.py
         - pipeline/tactile
       params:
         - tactile_flow
@@ -159,6 +160,7 @@ stages:
         - data/tactile_flow/${key}
         - models/tactile_force
         - stages/tactile_forces.py
+        - stages/common.py
         - pipeline/tactile
       params:
         - tactile_forces
