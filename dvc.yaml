@@ -193,6 +193,7 @@ stages:
         - ocra_train/dataset.py
         - ocra_train/windows.py
         - pipeline/actions.py
+        - pipeline/registration/smooth.py
       params:
         - dataset
       outs:

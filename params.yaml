@@ -232,7 +232,8 @@ tactile_pretrain: {seed: 0, images: 24000, batch_size: 64, lr: 0.0015, warmup_fr
   mask_ratio: 0.75, image_size: 64, patch_size: 8, embed_dim: 192, depth: 12, num_heads: 3, decoder_dim: 128,
   decoder_depth: 2, norm_pix_loss: false, noise_std: 0.02, checkpoint_every: 50, probe_train: 4000, probe_test: 2000,
   threads: 2}
-dataset: {action: relative, val_fraction: 0.2, split_seed: 0, image_size: 84, n_points: 512, n_scene_points: 512}
+dataset: {action: relative, val_fraction: 0.2, split_seed: 0, image_size: 84, n_points: 512, n_scene_points: 512,
+  max_step_rotation_deg: 20.0, max_step_translation_m: 0.06, smooth_steps: 5}
 policy:
   obs: object_cloud
   tactile: pretrained
@@ -286,6 +287,7 @@ deploy:
     anti_windup: back_calculation, tracking_gain: 5.0}
   force: {min_n: 1.0, max_n: 20.0, ceiling_n: 30.0}
   slip: {enabled: true, friction_coefficient: 0.6, ratio_threshold: 0.8, boost_n: 2.0, decay_n_per_s: 2.0}
+  release: {below_n: 0.8, confirm_steps: 3}
   safety:
     workspace_min: [-0.5, -0.5, 0.005]
     workspace_max: [0.5, 0.5, 0.6]

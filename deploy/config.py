@@ -96,6 +96,23 @@ class ForceLimitParams:
 
 
 @dataclass(frozen=True)
+class ReleaseParams:
+    """When to let go: once the object has been carried, the policy's grip force falling under
+    ``below_n`` means release, but only after ``confirm_steps`` consecutive control steps say
+    so (the setpoint holds meanwhile): one low sample of a stochastic policy mid-air would
+    otherwise drop the object."""
+
+    below_n: float = 0.8
+    confirm_steps: int = 3
+
+    def __post_init__(self) -> None:
+        if self.below_n <= 0:
+            raise ValueError(f"below_n: must be > 0, got {self.below_n}")
+        if self.confirm_steps < 1:
+            raise ValueError(f"confirm_steps: must be >= 1, got {self.confirm_steps}")
+
+
+@dataclass(frozen=True)
 class SlipParams:
     """Slip response: when |shear| / normal rises past ``ratio_threshold * friction_coefficient``
     the object is near the friction cone's edge, so the force setpoint is raised to bring the
@@ -207,6 +224,7 @@ class DeployParams:
     grip_pid: GripPidParams = field(default_factory=GripPidParams)
     force: ForceLimitParams = field(default_factory=ForceLimitParams)
     slip: SlipParams = field(default_factory=SlipParams)
+    release: ReleaseParams = field(default_factory=ReleaseParams)
     safety: SafetyParams = field(default_factory=SafetyParams)
     hardware: HardwareParams = field(default_factory=HardwareParams)
 

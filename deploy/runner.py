@@ -40,7 +40,6 @@ from deploy.perception_online import OnlinePerception, OnlineTactile, field_tota
 from deploy.safety import SafetyMonitor, SafetyStop
 
 GRASP_FLOOR_N = 5.0  # the grasp closes with at least this (the first chunk may predict ~0)
-RELEASE_BELOW_N = 0.8  # predicted force under this, once carried: release
 PREGRASP_ABOVE_M = 0.10
 GRASP_BELOW_TOP_M = 0.035
 OPEN_M = 0.1
@@ -270,6 +269,7 @@ class Runner:
         self.o2g.record_grasp(self._T_world_object0, obs["robot"].T_base_tcp)
         self.grip.reset()
         self._grip_set = f0
+        self._low_force_steps = 0
         self.history.clear()
         self.push(obs)
         self.result.events.append(f"grasp closed at {f0:.1f} N")
@@ -305,14 +305,22 @@ class Runner:
         lifted = self.object_pose(obs)[2, 3] - self._T_world_object0[2, 3]
         self._max_lift = max(getattr(self, "_max_lift", 0.0), float(lifted))
         carried = self.result.steps > 3 and self._max_lift > 0.02
-        if carried and target.grip_force_n < RELEASE_BELOW_N:
-            self.release(obs)
-            return True
+        grip_target = float(target.grip_force_n)
+        if carried and grip_target < self.p.release.below_n:
+            self._low_force_steps += 1
+            if self._low_force_steps >= self.p.release.confirm_steps:
+                self.release(obs)
+                return True
+            grip_target = self._grip_set  # hold until the policy confirms the release
+        else:
+            self._low_force_steps = 0
+            if grip_target >= self.p.release.below_n:
+                self._grip_set = grip_target
         start = self._last_target if self._last_target is not None else obs["robot"].T_base_tcp
         safe = self.safety.limit_target(start, target.T_base_tcp)
         self.robot.move_to(safe)
         self._last_target = safe
-        cmd = self.grip.step(float(target.grip_force_n), normal, shear)
+        cmd = self.grip.step(grip_target, normal, shear)
         self.gripper.set_force(self.safety.limit_grip_command(max(cmd.force_n, 0.0)))
         return False
 

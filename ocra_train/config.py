@@ -43,8 +43,18 @@ class DatasetParams:
     image_size: int = 84  # RGB frames are area-resized to image_size x image_size
     n_points: int = 512  # object-cloud points kept per frame (random subset, fixed seed)
     n_scene_points: int = 512  # scene-cloud points kept per frame
+    # Cleaning of the perceived object trajectory before it becomes states and actions
+    # (pipeline/registration/smooth.py): steps beyond these limits, or failed by registration's
+    # quality gate, hold still; the rest is smoothed over `smooth_steps` (odd; 1 = off).
+    max_step_rotation_deg: float = 20.0
+    max_step_translation_m: float = 0.06
+    smooth_steps: int = 5
 
     def __post_init__(self) -> None:
+        if self.smooth_steps < 1 or self.smooth_steps % 2 == 0:
+            raise ValueError(f"smooth_steps must be odd and >= 1, got {self.smooth_steps}")
+        if self.max_step_rotation_deg <= 0 or self.max_step_translation_m <= 0:
+            raise ValueError("max_step_rotation_deg and max_step_translation_m must be > 0")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
         if min(self.image_size, self.n_points, self.n_scene_points) <= 0:

@@ -4,6 +4,7 @@ Inputs per episode (every array indexed by the same T frames):
 
     data/clouds/<task>/<ep>.zarr          object_cloud (T, N, 4) xyz + label, scene_cloud (T, M, 3)
     data/trajectories/<task>/<ep>.zarr    poses (T, 4, 4) T_world_object of the manipulated object
+                                          (cleaned: dataset.max_step_*, smooth_steps)
     data/tactile_forces/<task>/<ep>.zarr  force_field (pads, T, 3, h, w), totals (pads, T, 3) [normal, sx, sy]
     data/raw/<task>/episodes/<ep>/<cam>.mp4
 
@@ -34,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import store
+from pipeline.registration.smooth import clean_trajectory
 from pipeline.formats import Episode, read_rig
 from pipeline.progress import progress_bar
 from pipeline.video import read_video
@@ -103,10 +105,10 @@ def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetPar
     """One episode's per-frame arrays (T, ...) under the dataset keys, plus its tactile cell size."""
     try:
         clouds, _ = store.read_zarr(src.clouds, ["object_cloud", "scene_cloud"])
-        traj, _ = store.read_zarr(src.trajectory, ["poses"])
+        traj, _ = store.read_zarr(src.trajectory)
+        poses = traj["poses"].astype(np.float64)
     except (FileNotFoundError, KeyError) as e:
         raise DatasetError(f"episode {src.episode_id}: {e}") from None
-    poses = traj["poses"].astype(np.float64)
     T = len(poses)
     obj, scene = clouds["object_cloud"], clouds["scene_cloud"]
     _check_frames("object_cloud", obj, T, src.clouds)
@@ -115,6 +117,11 @@ def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetPar
         raise DatasetError(f"{src.clouds}: 'object_cloud' must be (T, N, 4) xyz + label, got {obj.shape}")
     if not np.all(np.isfinite(poses)):
         raise DatasetError(f"{src.trajectory}: 'poses' has non-finite values")
+    bad = None
+    if "flagged" in traj and "recovered" in traj:  # registration's quality gate, per step
+        bad = np.asarray(traj["flagged"], bool) & ~np.asarray(traj["recovered"], bool)
+    poses, replaced = clean_trajectory(poses, bad, params.max_step_rotation_deg, params.max_step_translation_m,
+                                       params.smooth_steps)
     out = {
         POINT_CLOUD: _subsample(obj, params.n_points, params.split_seed + 2 * index),
         SCENE_CLOUD: _subsample(scene[..., :3], params.n_scene_points, params.split_seed + 2 * index + 1),
@@ -138,7 +145,7 @@ def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetPar
     for cam in cameras:
         frames = read_video(src.episode.video_path(cam), expected_frames=T)
         out[image_key(cam)] = resize_rgb(frames, params.image_size)
-    return {"arrays": out, "cell_mm": cell_mm}
+    return {"arrays": out, "cell_mm": cell_mm, "replaced_steps": int(replaced.sum())}
 
 
 def build_dataset(
@@ -157,12 +164,13 @@ def build_dataset(
     if any(has_tactile) and not all(has_tactile):
         missing = [s.episode_id for s, h in zip(sources, has_tactile) if not h]
         raise DatasetError(f"task {task}: episodes {missing} have no tactile_forces artifact but others do")
-    episodes, cell_mm = [], None
+    episodes, cell_mm, replaced = [], None, 0
     with progress_bar(f"dataset {task}", total=len(sources)) as advance:
         for i, src in enumerate(sources):
             ep = load_episode(src, cameras, params, i)
             episodes.append(ep["arrays"])
             cell_mm = ep["cell_mm"] if ep["cell_mm"] is not None else cell_mm
+            replaced += ep["replaced_steps"]
             advance()
     lengths = [len(e[ACTION]) for e in episodes]
     train, val = split_episodes(len(episodes), params.val_fraction, params.split_seed)
@@ -197,6 +205,7 @@ def build_dataset(
         "episodes_train": len(train),
         "episodes_val": len(val),
         "frames": int(sum(lengths)),
+        "replaced_steps": replaced,  # trajectory steps held still by the cleaning
         "has_tactile": attrs["has_tactile"],
     }
     frame_axes = {k: (1 if k.startswith("data/") else 0) for k in arrays}

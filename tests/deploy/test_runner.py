@@ -159,6 +159,42 @@ def test_gross_rotation_from_the_policy_is_a_safety_stop(world):
     assert truth_success(world, res.stop_reason, res.completed)["outcome"] == "process_failure"
 
 
+class Blip(ScriptedPolicy):
+    """Lifts, then predicts one near-zero grip force mid-air (a low sample of a stochastic
+    policy) before carrying on; the scripted release comes later."""
+
+    def predict(self, window, seed=0):
+        a = super().predict(window, seed)
+        if self.calls == 3:  # the fourth chunk: lifted by then
+            a[:, 9] = 6.0
+            a[0, 9] = 0.0
+        return a
+
+
+def _release_step(res) -> int:
+    return int([e for e in res.events if "released" in e][0].split("step ")[1])
+
+
+def test_one_low_grip_sample_mid_air_does_not_release(world):
+    from deploy.config import DeployParams, ReleaseParams
+    from sim.config import SimConfig
+    from sim.robot_env import RobotWorld
+
+    scripted = _release_step(_runner(world, ScriptedPolicy(), set()).run(max_s=6.0))
+    twin = RobotWorld("stack", 100_002, SimConfig(distractors=(2, 2)))
+    try:
+        blip = _runner(twin, Blip(), set()).run(max_s=6.0)
+    finally:
+        twin.close()
+    assert blip.completed and _release_step(blip) == scripted  # the blip was held through
+    third = RobotWorld("stack", 100_002, SimConfig(distractors=(2, 2)))
+    try:
+        eager = _runner(third, Blip(), set(), DeployParams(release=ReleaseParams(confirm_steps=1))).run(max_s=6.0)
+    finally:
+        third.close()
+    assert _release_step(eager) < scripted  # with no confirmation the blip itself lets go
+
+
 def test_tactile_policy_without_a_force_model_fails_at_start(world):
     class Tactile(ScriptedPolicy):
         def __init__(self):

@@ -34,10 +34,12 @@ def chain(tmp_path_factory):
 
 def test_dataset_stage_summary_and_cache(chain):
     root, dirs, ds, params, summary, *_ = chain
+    summary = dict(summary)
+    assert isinstance(summary.pop("replaced_steps"), int)
     assert summary == {"episodes": 4, "episodes_train": 3, "episodes_val": 1, "frames": 64, "has_tactile": True}
     mtime = (ds / "zarr.json").stat().st_mtime_ns
     again = dataset_stage.run("toy", dirs["raw"], dirs["clouds"], dirs["trajectories"], dirs["tactile_forces"], ds, params)
-    assert again == summary and (ds / "zarr.json").stat().st_mtime_ns == mtime  # unchanged inputs: kept
+    assert {k: v for k, v in again.items() if k != "replaced_steps"} == summary and (ds / "zarr.json").stat().st_mtime_ns == mtime  # unchanged inputs: kept
 
 
 def test_train_stage_metrics_per_variant(chain):
