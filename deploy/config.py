@@ -99,8 +99,8 @@ class ForceLimitParams:
 class ReleaseParams:
     """When to let go: once the object has been carried, the policy's grip force falling under
     ``below_n`` means release, but only after ``confirm_steps`` consecutive control steps say
-    so (the setpoint holds meanwhile): one low sample of a stochastic policy mid-air would
-    otherwise drop the object."""
+    so (the grip and the pose hold meanwhile): one low sample of a stochastic policy mid-air
+    would otherwise drop the object."""
 
     below_n: float = 0.8
     confirm_steps: int = 3

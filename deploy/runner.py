@@ -306,20 +306,23 @@ class Runner:
         self._max_lift = max(getattr(self, "_max_lift", 0.0), float(lifted))
         carried = self.result.steps > 3 and self._max_lift > 0.02
         grip_target = float(target.grip_force_n)
-        if carried and grip_target < self.p.release.below_n:
+        pending = carried and grip_target < self.p.release.below_n
+        if pending:
             self._low_force_steps += 1
             if self._low_force_steps >= self.p.release.confirm_steps:
                 self.release(obs)
                 return True
-            grip_target = self._grip_set  # hold until the policy confirms the release
+            # about to let go: hold the grip and the pose until the policy confirms the
+            # release (moving on would push the object into the surface it is set down on)
+            grip_target = self._grip_set
         else:
             self._low_force_steps = 0
             if grip_target >= self.p.release.below_n:
                 self._grip_set = grip_target
-        start = self._last_target if self._last_target is not None else obs["robot"].T_base_tcp
-        safe = self.safety.limit_target(start, target.T_base_tcp)
-        self.robot.move_to(safe)
-        self._last_target = safe
+            start = self._last_target if self._last_target is not None else obs["robot"].T_base_tcp
+            safe = self.safety.limit_target(start, target.T_base_tcp)
+            self.robot.move_to(safe)
+            self._last_target = safe
         cmd = self.grip.step(grip_target, normal, shear)
         self.gripper.set_force(self.safety.limit_grip_command(max(cmd.force_n, 0.0)))
         return False
