@@ -93,5 +93,6 @@ def test_cli_perceive_and_show_cloud(tiny_stack, perceived, tmp_path, monkeypatc
                               "--out", str(tmp_path / "raw3.png")])
     assert res.exit_code == 0, res.output
     assert (tmp_path / "raw3.ply").is_file() and (tmp_path / "raw3.png").is_file()
-    res = runner.invoke(app, ["show", "cloud", str(art), "--frame", "99"])
-    assert res.exit_code != 0 and "frames 0..19" in res.output
+    # rich wraps the error panel at the terminal width, and the path's length varies
+    res = runner.invoke(app, ["show", "cloud", str(art), "--frame", "99"], env={"COLUMNS": "1000"})
+    assert res.exit_code != 0 and "frames 0..19" in " ".join(res.output.split()), res.output
