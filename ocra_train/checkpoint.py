@@ -53,7 +53,14 @@ def load_weights(module: nn.Module, path: str | Path) -> None:
         raise ValueError(f"{path}: weights do not match the model: missing {missing[:5]}, unexpected {unexpected[:5]}")
 
 
-def _optimizer_tensors(opt: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], dict]:
+OPTIMIZER_NAME = "optimizer.safetensors"
+
+
+def save_optimizer_state(opt: torch.optim.Optimizer, directory: Path) -> dict:
+    """Write the optimiser's tensors to `directory`/optimizer.safetensors; returns the rest
+    (param groups, scalar state) for the caller's state.json. No pickles."""
+    from safetensors.torch import save_file
+
     sd = opt.state_dict()
     tensors, scalars = {}, {}
     for pid, st in sd["state"].items():
@@ -62,7 +69,20 @@ def _optimizer_tensors(opt: torch.optim.Optimizer) -> tuple[dict[str, torch.Tens
                 tensors[f"{pid}.{k}"] = v.detach().contiguous().clone()
             else:
                 scalars[f"{pid}.{k}"] = v
-    return tensors, {"param_groups": sd["param_groups"], "scalars": scalars}
+    save_file(tensors, str(Path(directory) / OPTIMIZER_NAME))
+    return {"param_groups": sd["param_groups"], "scalars": scalars}
+
+
+def load_optimizer_state(opt: torch.optim.Optimizer, directory: Path, meta: dict) -> None:
+    """Inverse of :func:`save_optimizer_state`."""
+    from safetensors.torch import load_file
+
+    tensors = load_file(str(Path(directory) / OPTIMIZER_NAME))
+    per_param: dict[int, dict] = {}
+    for name, v in {**tensors, **meta["scalars"]}.items():
+        pid, key = name.split(".", 1)
+        per_param.setdefault(int(pid), {})[key] = v
+    opt.load_state_dict({"state": per_param, "param_groups": meta["param_groups"]})
 
 
 def save_checkpoint(directory: str | Path, model: nn.Module, ema: nn.Module, opt: torch.optim.Optimizer, state: dict) -> None:
@@ -73,15 +93,12 @@ def save_checkpoint(directory: str | Path, model: nn.Module, ema: nn.Module, opt
         tmp.mkdir(parents=True)
         save_file({k: v.detach().contiguous().clone() for k, v in model.state_dict().items()}, str(tmp / WEIGHTS_NAME))
         save_file({k: v.detach().contiguous().clone() for k, v in ema.state_dict().items()}, str(tmp / EMA_NAME))
-        tensors, meta = _optimizer_tensors(opt)
-        save_file(tensors, str(tmp / "optimizer.safetensors"))
+        meta = save_optimizer_state(opt, tmp)
         (tmp / "state.json").write_text(json.dumps({**state, "optimizer": meta}, indent=1) + "\n")
 
 
 def load_checkpoint(directory: str | Path, model: nn.Module, ema: nn.Module, opt: torch.optim.Optimizer, run_hash: str) -> dict | None:
     """Restore a checkpoint made with the same `run_hash`; returns its state, or None to start afresh."""
-    from safetensors.torch import load_file
-
     directory = Path(directory)
     try:
         state = json.loads((directory / "state.json").read_text())
@@ -91,11 +108,5 @@ def load_checkpoint(directory: str | Path, model: nn.Module, ema: nn.Module, opt
         return None
     load_weights(model, directory / WEIGHTS_NAME)
     load_weights(ema, directory / EMA_NAME)
-    tensors = load_file(str(directory / "optimizer.safetensors"))
-    meta = state.pop("optimizer")
-    per_param: dict[int, dict] = {}
-    for name, v in {**tensors, **meta["scalars"]}.items():
-        pid, key = name.split(".", 1)
-        per_param.setdefault(int(pid), {})[key] = v
-    opt.load_state_dict({"state": per_param, "param_groups": meta["param_groups"]})
+    load_optimizer_state(opt, directory, state.pop("optimizer"))
     return state

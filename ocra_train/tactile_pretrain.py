@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ocra_train.checkpoint import load_optimizer_state, save_optimizer_state
 from ocra_train.models.tactile_vit import TactileViT, TactileViTConfig, frozen_features, tactile_input
 
 
@@ -70,36 +71,23 @@ def _lr(step: int, total: int, p) -> float:
 
 
 def _save_ckpt(d: Path, model: TactileViT, opt: torch.optim.Optimizer, state: dict) -> None:
-    from safetensors.torch import save_file
-
     from pipeline.store import atomic_path
 
     with atomic_path(d) as tmp:
         model.save_pretrained(tmp)
-        flat = {}
-        for i, st in opt.state_dict()["state"].items():
-            for k, v in st.items():
-                flat[f"{i}.{k}"] = v.detach().clone().contiguous() if torch.is_tensor(v) else torch.tensor(float(v))
-        save_file(flat, str(tmp / "optim.safetensors"))
-        (tmp / "state.json").write_text(json.dumps(state, indent=2) + "\n")
+        meta = save_optimizer_state(opt, tmp)
+        (tmp / "state.json").write_text(json.dumps({**state, "optimizer": meta}, indent=2) + "\n")
 
 
 def _load_ckpt(d: Path, key: str, model: TactileViT, opt: torch.optim.Optimizer) -> dict | None:
-    from safetensors.torch import load_file
-
     try:
         state = json.loads((d / "state.json").read_text())
     except (OSError, json.JSONDecodeError):
         return None
-    if state.get("key") != key:
+    if state.get("key") != key or "optimizer" not in state:  # another run's, or an older layout
         return None
     model.load_state_dict(TactileViT.from_pretrained(d).state_dict())
-    flat = load_file(str(d / "optim.safetensors"))
-    sd = opt.state_dict()
-    for name, v in flat.items():
-        i, k = name.split(".", 1)
-        sd["state"].setdefault(int(i), {})[k] = v
-    opt.load_state_dict(sd)
+    load_optimizer_state(opt, d, state.pop("optimizer"))
     return state
 
 
