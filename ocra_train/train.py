@@ -125,9 +125,14 @@ def cache_tactile_features(policy: DiffusionPolicy, data: dict[str, torch.Tensor
     return torch.cat(out).clone()
 
 
-def run_hash(config: PolicyConfig, train: TrainParams, dataset_path: Path) -> str:
+def run_hash(config: PolicyConfig, train: TrainParams, dataset_path: Path, encoder: Path | None = None) -> str:
+    """What a finished run is reused for: its config, the train params that change the result,
+    the dataset and, for variants that start from it, the pretrained tactile encoder."""
     tp = {k: v for k, v in train.__dict__.items() if k not in ("variants", "threads", "workers", "checkpoint_every")}
-    return store.hash_params({"config": config.to_dict(), "train": tp, "dataset": store.hash_path(dataset_path)})
+    key = {"config": config.to_dict(), "train": tp, "dataset": store.hash_path(dataset_path)}
+    if config.tactile == "pretrained" and encoder is not None:
+        key["encoder"] = store.hash_path(Path(encoder))
+    return store.hash_params(key)
 
 
 def _batch_rows(n_windows: int, batch_size: int, seed: int, step: int) -> torch.Tensor:
@@ -165,7 +170,7 @@ def train_variant(
     t_start, cpu_start = time.perf_counter(), time.process_time()
     _, attrs = open_dataset(dataset_path)
     config = policy_config(variant_policy(policy_params, variant), attrs, task, variant)
-    rh = run_hash(config, train, dataset_path)
+    rh = run_hash(config, train, dataset_path, policy_params.tactile_encoder)
     done = out_dir / SUMMARY_NAME
     if done.is_file() and json.loads(done.read_text()).get("run_hash") == rh:
         return json.loads(done.read_text())

@@ -56,6 +56,26 @@ def test_training_writes_run_files_and_is_deterministic(trained):
     assert train_variant(ds, run, policy, train, "toy", "ours")["train_wall_s"] == summary["train_wall_s"]
 
 
+def test_a_new_pretrained_encoder_is_not_served_a_stale_run(trained):
+    import dataclasses
+
+    root, ds, policy, train, summary = trained
+    import shutil
+
+    other = write_tiny_tactile_encoder(root / "tactile_encoder_2", seed=7)
+    shutil.copytree(root / "run_a", root / "run_enc")  # a finished run, as the train stage leaves it
+    retrained = train_variant(ds, root / "run_enc", dataclasses.replace(policy, tactile_encoder=str(other)), train,
+                              "toy", "ours")
+    assert retrained["run_hash"] != summary["run_hash"]
+    assert retrained["train_wall_s"] != summary["train_wall_s"]  # trained again, not reused
+    # a variant that does not load the encoder keeps its run whatever the encoder is
+    from ocra_train.train import policy_config, run_hash, variant_policy
+    from ocra_train.windows import open_dataset
+
+    cfg = policy_config(variant_policy(policy, "ours_wo_pretrain"), open_dataset(ds)[1], "toy", "ours_wo_pretrain")
+    assert run_hash(cfg, train, ds, policy.tactile_encoder) == run_hash(cfg, train, ds, other)
+
+
 def test_a_killed_run_resumes_to_the_same_weights(trained, monkeypatch):
     import ocra_train.train as train_mod
 
