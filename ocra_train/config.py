@@ -45,14 +45,19 @@ class DatasetParams:
     n_scene_points: int = 512  # scene-cloud points kept per frame
     # Cleaning of the perceived object trajectory before it becomes states and actions
     # (pipeline/registration/smooth.py): steps beyond these limits, or failed by registration's
-    # quality gate, hold still; the rest is smoothed over `smooth_steps` (odd; 1 = off).
-    max_step_rotation_deg: float = 20.0
+    # quality gate, are bridged from their neighbours; the translation is anchored to the
+    # object cloud's centroid over `anchor_window` frames (0 = off); the motion is smoothed over
+    # `smooth_steps` (odd; 1 = off).
+    max_step_rotation_deg: float = 10.0  # 200 deg/s at 20 fps
     max_step_translation_m: float = 0.06
+    anchor_window: int = 9
     smooth_steps: int = 5
 
     def __post_init__(self) -> None:
         if self.smooth_steps < 1 or self.smooth_steps % 2 == 0:
             raise ValueError(f"smooth_steps must be odd and >= 1, got {self.smooth_steps}")
+        if self.anchor_window < 0:
+            raise ValueError(f"anchor_window must be >= 0 frames (0 = off), got {self.anchor_window}")
         if self.max_step_rotation_deg <= 0 or self.max_step_translation_m <= 0:
             raise ValueError("max_step_rotation_deg and max_step_translation_m must be > 0")
         if not 0.0 <= self.val_fraction < 1.0:

@@ -36,6 +36,7 @@ import numpy as np
 
 from pipeline import store
 from pipeline.registration.smooth import clean_trajectory
+from pipeline.registration.track import manipulated_points
 from pipeline.formats import Episode, read_rig
 from pipeline.progress import progress_bar
 from pipeline.video import read_video
@@ -101,10 +102,16 @@ def _check_frames(name: str, arr: np.ndarray, T: int, where: Path, axis: int = 0
         raise DatasetError(f"{where}: '{name}' has {arr.shape[axis]} frames along axis {axis}, expected {T}")
 
 
+def object_centroids(object_cloud: np.ndarray, n_valid: np.ndarray | None, min_points: int = 30) -> np.ndarray:
+    """(T, 3) centroid of the manipulated points per frame (NaN with fewer than `min_points`)."""
+    return np.array([p.mean(axis=0) if len(p) >= min_points else np.full(3, np.nan)
+                     for p in manipulated_points(object_cloud, n_valid)])
+
+
 def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetParams, index: int) -> dict:
     """One episode's per-frame arrays (T, ...) under the dataset keys, plus its tactile cell size."""
     try:
-        clouds, _ = store.read_zarr(src.clouds, ["object_cloud", "scene_cloud"])
+        clouds, _ = store.read_zarr(src.clouds)
         traj, _ = store.read_zarr(src.trajectory)
         poses = traj["poses"].astype(np.float64)
     except (FileNotFoundError, KeyError) as e:
@@ -121,7 +128,8 @@ def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetPar
     if "flagged" in traj and "recovered" in traj:  # registration's quality gate, per step
         bad = np.asarray(traj["flagged"], bool) & ~np.asarray(traj["recovered"], bool)
     poses, replaced = clean_trajectory(poses, bad, params.max_step_rotation_deg, params.max_step_translation_m,
-                                       params.smooth_steps)
+                                       params.smooth_steps, object_centroids(obj, clouds.get("n_valid")),
+                                       params.anchor_window)
     out = {
         POINT_CLOUD: _subsample(obj, params.n_points, params.split_seed + 2 * index),
         SCENE_CLOUD: _subsample(scene[..., :3], params.n_scene_points, params.split_seed + 2 * index + 1),

@@ -1,4 +1,4 @@
-"""Trajectory cleaning for learning: bad steps held, jitter smoothed, smooth motion kept."""
+"""Trajectory cleaning for learning: bad steps bridged, drift anchored, jitter smoothed, smooth motion kept."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 
 from pipeline.actions import apply_world_delta, world_delta
 from pipeline.geometry.se3 import make_T, rotation_distance_deg, so3_exp
-from pipeline.registration.smooth import clean_trajectory
+from pipeline.registration.smooth import anchor_to_centroids, clean_trajectory
 
 
 def _lift(T=40):
@@ -22,7 +22,7 @@ def test_smooth_motion_is_kept():
     np.testing.assert_allclose(out, poses, atol=1e-9)
 
 
-def test_a_flipped_step_is_held_and_the_rest_keeps_its_shape():
+def test_a_flipped_step_is_bridged_and_the_rest_keeps_its_shape():
     poses = _lift()
     # registration flips the cup by 80 deg in one step; the later steps are right again, so
     # the cumulative poses carry the flip from there on
@@ -34,12 +34,13 @@ def test_a_flipped_step_is_held_and_the_rest_keeps_its_shape():
     broken = np.stack(broken)
     out, replaced = clean_trajectory(broken, window=1)
     assert replaced.tolist() == [i == 19 for i in range(39)]
-    # after the held step the motion continues: 2 mm up and 0.5 deg per step
-    np.testing.assert_allclose(np.diff(out[:, 2, 3]), [0.002] * 19 + [0.0] + [0.002] * 19, atol=1e-9)
+    # the bridged step moves like its neighbours (2 mm up) without turning; the rest keeps
+    # its 2 mm and 0.5 deg per step
+    np.testing.assert_allclose(np.diff(out[:, 2, 3]), [0.002] * 39, atol=1e-9)
     assert rotation_distance_deg(out[-1, :3, :3], out[0, :3, :3]) == pytest.approx(0.5 * 38, abs=1e-6)
 
 
-def test_jitter_is_reduced_and_known_bad_steps_are_held():
+def test_jitter_is_reduced_and_known_bad_steps_are_bridged():
     rng = np.random.default_rng(0)
     poses = _lift()
     noisy = np.stack([make_T(so3_exp([0, 0, rng.normal(0, np.radians(3))]) @ T[:3, :3], T[:3, 3]) for T in poses])
@@ -48,9 +49,36 @@ def test_jitter_is_reduced_and_known_bad_steps_are_held():
     assert step(out).std() < 0.5 * step(noisy).std()
     bad = np.zeros(39, bool)
     bad[5] = True
-    held, replaced = clean_trajectory(poses, bad, window=1)
-    assert replaced[5] and held[6, 2, 3] == pytest.approx(held[5, 2, 3])
+    poses_bad = poses.copy()
+    poses_bad[6:, 2, 3] += 0.03  # registration slipped 3 cm up at step 5 and kept the error
+    bridged, replaced = clean_trajectory(poses_bad, bad, window=1)
+    assert replaced[5] and bridged[6, 2, 3] - bridged[5, 2, 3] == pytest.approx(0.002)
+    np.testing.assert_allclose(bridged[:, 2, 3], poses[:, 2, 3], atol=1e-9)
     with pytest.raises(ValueError, match="bad_steps"):
         clean_trajectory(poses, bad[:-1])
     with pytest.raises(ValueError, match="odd"):
         clean_trajectory(poses, window=4)
+
+
+def test_drift_is_anchored_to_the_centroids_and_occlusion_shifts_are_low_passed():
+    rng = np.random.default_rng(1)
+    truth = _lift(60)
+    # chained registration: each step 0.4 mm off sideways -> 24 mm of drift by the end
+    drifted = truth.copy()
+    drifted[:, 0, 3] += 0.0004 * np.arange(60)
+    # the seen centroid: the truth plus 2 mm noise, a 10 mm shift while a hand covers the
+    # object (frames 20-39) and some frames unseen
+    centroids = truth[:, :3, 3] + rng.normal(0, 0.002, (60, 3))
+    centroids[20:40, 1] += 0.010
+    centroids[[3, 30, 31]] = np.nan
+    out, _ = clean_trajectory(drifted, window=5, centroids=centroids, anchor_window=9)
+    err = np.linalg.norm(out[:, :3, 3] - truth[:, :3, 3], axis=1)
+    assert np.linalg.norm(drifted[-1, :3, 3] - truth[-1, :3, 3]) > 0.02
+    assert err.max() < 0.013 and err[-10:].max() < 0.004, err.round(4)
+    np.testing.assert_allclose(out[0], drifted[0])  # the object frame stays at the first pose
+    # off: the drift stays; rotations are never touched by the anchor
+    plain, _ = clean_trajectory(drifted, window=5, centroids=centroids, anchor_window=0)
+    assert np.linalg.norm(plain[-1, :3, 3] - truth[-1, :3, 3]) > 0.02
+    np.testing.assert_allclose(out[:, :3, :3], plain[:, :3, :3], atol=1e-9)
+    with pytest.raises(ValueError, match="centroids"):
+        anchor_to_centroids(drifted, centroids[:-1], 9)
