@@ -233,7 +233,9 @@ tactile_pretrain: {seed: 0, images: 24000, batch_size: 64, lr: 0.0015, warmup_fr
   decoder_depth: 2, norm_pix_loss: false, noise_std: 0.02, checkpoint_every: 50, probe_train: 4000, probe_test: 2000,
   threads: 2}
 dataset: {action: relative, val_fraction: 0.2, split_seed: 0, image_size: 84, n_points: 512, n_scene_points: 512,
-  max_step_rotation_deg: 10.0, max_step_translation_m: 0.06, anchor_window: 9, smooth_steps: 5}
+  max_step_rotation_deg: 10.0, max_step_translation_m: 0.06, anchor_window: 9, smooth_steps: 5,
+  # none: the object keeps its orientation in the task's demos (labels are translation only)
+  rotation: {default: registered, stack: none, weight_sort: none}}
 policy:
   obs: object_cloud
   tactile: pretrained

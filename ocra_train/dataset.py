@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import store
+from pipeline.registration.metrics import read_truth_object_poses
 from pipeline.registration.smooth import clean_trajectory
 from pipeline.registration.track import manipulated_points
 from pipeline.formats import Episode, read_rig
@@ -108,8 +109,10 @@ def object_centroids(object_cloud: np.ndarray, n_valid: np.ndarray | None, min_p
                      for p in manipulated_points(object_cloud, n_valid)])
 
 
-def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetParams, index: int) -> dict:
-    """One episode's per-frame arrays (T, ...) under the dataset keys, plus its tactile cell size."""
+def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetParams, index: int,
+                 rotation: str = "registered") -> dict:
+    """One episode's per-frame arrays (T, ...) under the dataset keys, plus its tactile cell size.
+    `rotation` "none" keeps the first frame's orientation throughout (tasks.<task>.rotation)."""
     try:
         clouds, _ = store.read_zarr(src.clouds)
         traj, _ = store.read_zarr(src.trajectory)
@@ -130,6 +133,8 @@ def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetPar
     poses, replaced = clean_trajectory(poses, bad, params.max_step_rotation_deg, params.max_step_translation_m,
                                        params.smooth_steps, object_centroids(obj, clouds.get("n_valid")),
                                        params.anchor_window)
+    if rotation == "none":
+        poses[:, :3, :3] = poses[0, :3, :3]
     out = {
         POINT_CLOUD: _subsample(obj, params.n_points, params.split_seed + 2 * index),
         SCENE_CLOUD: _subsample(scene[..., :3], params.n_scene_points, params.split_seed + 2 * index + 1),
@@ -153,7 +158,18 @@ def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetPar
     for cam in cameras:
         frames = read_video(src.episode.video_path(cam), expected_frames=T)
         out[image_key(cam)] = resize_rgb(frames, params.image_size)
-    return {"arrays": out, "cell_mm": cell_mm, "replaced_steps": int(replaced.sum())}
+    truth = read_truth_object_poses(src.episode)  # metrics only: how far the labels are from the truth
+    label_err = label_position_error_mm(poses, truth) if truth is not None and len(truth) == T else None
+    return {"arrays": out, "cell_mm": cell_mm, "replaced_steps": int(replaced.sum()), "label_err_mm": label_err}
+
+
+def label_position_error_mm(poses: np.ndarray, truth_poses: np.ndarray) -> float:
+    """Largest distance (mm) between the labelled and the true displacement from frame 0: the
+    labelled track's worst position error in the episode (both frames' origins differ, their
+    displacements compare)."""
+    est = poses[:, :3, 3] - poses[0, :3, 3]
+    true = truth_poses[:, :3, 3] - truth_poses[0, :3, 3]
+    return float(1000.0 * np.linalg.norm(est - true, axis=1).max())
 
 
 def build_dataset(
@@ -162,6 +178,7 @@ def build_dataset(
     params: DatasetParams,
     task: str,
     manifest: dict | None = None,
+    rotation: str = "registered",
 ) -> dict:
     """Write the dataset Zarr at `out_path`; returns a summary (episodes, frames, split)."""
     if not sources:
@@ -172,13 +189,15 @@ def build_dataset(
     if any(has_tactile) and not all(has_tactile):
         missing = [s.episode_id for s, h in zip(sources, has_tactile) if not h]
         raise DatasetError(f"task {task}: episodes {missing} have no tactile_forces artifact but others do")
-    episodes, cell_mm, replaced = [], None, 0
+    episodes, cell_mm, replaced, label_err = [], None, 0, []
     with progress_bar(f"dataset {task}", total=len(sources)) as advance:
         for i, src in enumerate(sources):
-            ep = load_episode(src, cameras, params, i)
+            ep = load_episode(src, cameras, params, i, rotation)
             episodes.append(ep["arrays"])
             cell_mm = ep["cell_mm"] if ep["cell_mm"] is not None else cell_mm
             replaced += ep["replaced_steps"]
+            if ep["label_err_mm"] is not None:
+                label_err.append(ep["label_err_mm"])
             advance()
     lengths = [len(e[ACTION]) for e in episodes]
     train, val = split_episodes(len(episodes), params.val_fraction, params.split_seed)
@@ -202,6 +221,7 @@ def build_dataset(
         "cameras": cameras,
         "fps": fps,
         "action_mode": params.action,
+        "rotation": rotation,
         "image_size": params.image_size,
         "has_tactile": bool(all(has_tactile)),
         "n_pads": int(episodes[0][TACTILE].shape[1]) if all(has_tactile) else 0,
@@ -213,9 +233,12 @@ def build_dataset(
         "episodes_train": len(train),
         "episodes_val": len(val),
         "frames": int(sum(lengths)),
-        "replaced_steps": replaced,  # trajectory steps held still by the cleaning
+        "replaced_steps": replaced,  # trajectory steps bridged by the cleaning
         "has_tactile": attrs["has_tactile"],
     }
+    if label_err:  # per episode the labelled track's largest position error against the truth
+        summary["label_pos_err_mm_max_median"] = float(np.median(label_err))
+        summary["label_pos_err_mm_max"] = float(np.max(label_err))
     frame_axes = {k: (1 if k.startswith("data/") else 0) for k in arrays}
     manifest = None if manifest is None else {**manifest, "summary": summary}  # lets a cache hit report it
     store.write_zarr(out_path, arrays, attrs=attrs, frame_axes=frame_axes, manifest=manifest)

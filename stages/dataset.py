@@ -27,21 +27,23 @@ def dataset_path(task: str) -> Path:
 
 
 def run(task: str, raw: Path, clouds: Path, trajectories: Path, tactile_forces: Path | None, out: Path,
-        params=None) -> dict:
-    """Build (or keep, when inputs and params are unchanged) the dataset of one task."""
+        params=None, rotation: str | None = None) -> dict:
+    """Build (or keep, when inputs and params are unchanged) the dataset of one task;
+    `rotation` defaults to dataset.rotation for the task."""
     from ocra_train.dataset import build_dataset, episode_sources
 
     params = params if params is not None else load_section(STAGE)
+    rotation = rotation or params.rotation_for(task)
     tactile = Path(tactile_forces) if tactile_forces is not None and Path(tactile_forces).is_dir() else None
     sources = episode_sources(list_episodes(raw), Path(clouds), Path(trajectories), tactile)
     inputs = {"raw": raw, "clouds": clouds, "trajectories": trajectories}
     if tactile is not None:
         inputs["tactile_forces"] = tactile
-    manifest = store.make_manifest(STAGE, params, inputs)
+    manifest = store.make_manifest(STAGE, {"dataset": params, "rotation": rotation}, inputs)
     if store.is_fresh(out, manifest) and "summary" in (store.read_manifest(out) or {}):
         return store.read_manifest(out)["summary"]
     store.clean_stale_temporaries(Path(out).parent)
-    return build_dataset(sources, out, params, task, manifest=manifest)
+    return build_dataset(sources, out, params, task, manifest=manifest, rotation=rotation)
 
 
 def main(task: str = typer.Option(..., help="task name from params.yaml")) -> None:

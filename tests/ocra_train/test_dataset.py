@@ -89,3 +89,34 @@ def test_missing_inputs_are_named(tmp_path):
     sources = episode_sources(list_episodes(dirs["raw"]), dirs["clouds"], dirs["trajectories"], dirs["tactile_forces"])
     with pytest.raises(DatasetError, match="object_cloud.*7"):
         build_dataset(sources, tmp_path / "out.zarr", DatasetParams(), "toy")
+
+
+def test_rotation_none_keeps_the_first_orientation_and_the_label_error_is_measured(tmp_path):
+    from ocra_train.config import DatasetParams
+    from ocra_train.dataset import build_dataset, episode_sources, label_position_error_mm
+    from ocra_train.synthetic import write_synthetic_artifacts
+    from pipeline.formats import list_episodes
+
+    dirs = write_synthetic_artifacts(tmp_path, "toy", episodes=2, n_frames=12)
+    sources = episode_sources(list_episodes(dirs["raw"]), dirs["clouds"], dirs["trajectories"], dirs["tactile_forces"])
+    params = DatasetParams(image_size=32, n_points=64, n_scene_points=96, rotation={"default": "registered", "toy": "none"})
+    states = {}
+    for mode in ("registered", "none"):
+        out = tmp_path / f"{mode}.zarr"
+        build_dataset(sources, out, params, "toy", rotation=mode)
+        group, attrs = open_dataset(out)
+        assert attrs["rotation"] == mode
+        states[mode] = group[f"data/{STATE}"][...]
+    assert np.ptp(states["registered"][:, 3:], axis=0).max() > 1e-3  # the synthetic object turns
+    assert np.ptp(states["none"][:, 3:], axis=0).max() < 1e-6  # ... unless rotation is "none"
+    np.testing.assert_allclose(states["none"][:, :3], states["registered"][:, :3], atol=1e-6)
+    assert params.rotation_for("toy") == "none" and params.rotation_for("other") == "registered"
+    with pytest.raises(ValueError, match="rotation.toy"):
+        DatasetParams(rotation={"default": "registered", "toy": "tilted"})
+    # the label error: worst distance between the labelled and the true displacement from frame 0
+    truth = np.tile(np.eye(4), (3, 1, 1))
+    truth[:, 0, 3] = [0.0, 0.01, 0.02]
+    est = truth.copy()
+    est[:, :3, 3] += [0.5, 0.0, 0.0]  # another origin: the same displacements
+    est[2, 1, 3] += 0.003
+    assert label_position_error_mm(est, truth) == pytest.approx(3.0)
