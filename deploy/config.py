@@ -4,7 +4,7 @@ Every field has a default, so empty sections are valid::
 
     deploy:
       rate_hz: 10
-      horizon: {execute_steps: null}          # null: the policy's n_action_steps
+      horizon: {execute_steps: null, playback_speed: 0.5}   # null: the policy's n_action_steps
       grip_pid: {kp: 0.2, ki: 2.0, kd: 0.0, feedforward: 0.6}
       force: {min_n: 1.0, max_n: 20.0, ceiling_n: 30.0}
       slip: {friction_coefficient: 0.6, ratio_threshold: 0.8, boost_n: 2.0}
@@ -42,13 +42,22 @@ from pipeline.config import section
 
 @dataclass(frozen=True)
 class HorizonParams:
-    """Receding horizon: execute ``execute_steps`` of each predicted chunk, then re-plan."""
+    """Receding horizon: execute ``execute_steps`` of each predicted chunk, then re-plan.
+
+    ``playback_speed`` is the fraction of the demonstrations' speed the plan is executed at:
+    one control step advances ``data_fps / rate_hz * playback_speed`` actions (frames), at
+    least one. People move faster than a robot's step limit allows (the simulated demos peak at
+    ~0.5 m/s, 2.5 cm per frame; the limit is 3 cm per 0.1 s step): at full speed the clamped
+    commands fall behind the plan until the gap reads as a gross step and stops the trial."""
 
     execute_steps: int | None = None  # None: the policy's own n_action_steps
+    playback_speed: float = 0.5
 
     def __post_init__(self) -> None:
         if self.execute_steps is not None and self.execute_steps < 1:
             raise ValueError(f"execute_steps: expected >= 1 or null, got {self.execute_steps}")
+        if not 0 < self.playback_speed <= 1:
+            raise ValueError(f"playback_speed: expected (0, 1], got {self.playback_speed}")
 
 
 @dataclass(frozen=True)

@@ -122,8 +122,10 @@ class Runner:
             self.online_tactile = OnlineTactile(force_model, cell_px)
         steps = self.p.horizon.execute_steps or self.cfg.n_action_steps
         self.execute_steps = min(steps, self.cfg.n_action_steps)
-        # one action = one frame of the demonstrations; at a slower control rate a step covers several
-        self.stride = max(1, int(round((data_fps or self.p.rate_hz) / self.p.rate_hz)))
+        # one action = one frame of the demonstrations; a control step covers data_fps / rate_hz
+        # of them at the demonstrations' speed, fewer at a lower playback speed (at least one)
+        frames_per_step = (data_fps or self.p.rate_hz) / self.p.rate_hz * self.p.horizon.playback_speed
+        self.stride = max(1, int(round(frames_per_step)))
         self.history: deque = deque(maxlen=self.cfg.n_obs_steps)
         self.plan: deque = deque()
         self.async_replan, self._pool, self._pending = async_replan, None, None

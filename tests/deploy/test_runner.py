@@ -106,7 +106,7 @@ def world():
     w.close()
 
 
-def _runner(world, policy, calls, params=None):
+def _runner(world, policy, calls, params=None, data_fps=10.0):
     from deploy.config import DeployParams
     from deploy.interfaces import make_adapter
     from deploy.runner import Runner
@@ -119,7 +119,18 @@ def _runner(world, policy, calls, params=None):
     cams = {c: Guard(make_adapter("camera", "sim", p, world=world, camera=c), "camera", calls) for c in rig.camera_names}
     pads = {k: Guard(make_adapter("tactile", "sim", p, world=world, pad=k), "tactile", calls) for k in rig.tactile_pads}
     return Runner(policy, rig, world.scene.prompts, robot, grip, cams, pads, p, SimClock(world), seed=0,
-                  data_fps=10.0)
+                  data_fps=data_fps)
+
+
+def test_playback_speed_sets_the_actions_per_control_step(world):
+    from deploy.config import DeployParams, HorizonParams
+
+    # (playback speed, demo fps, actions per 10 Hz control step)
+    for speed, fps, stride in ((1.0, 20.0, 2), (0.5, 20.0, 1), (1.0, 40.0, 4), (0.5, 40.0, 2), (0.25, 20.0, 1)):
+        p = DeployParams(horizon=HorizonParams(playback_speed=speed))
+        assert _runner(world, ScriptedPolicy(), set(), p, data_fps=fps).stride == stride, (speed, fps)
+    with pytest.raises(ValueError, match="playback_speed"):
+        HorizonParams(playback_speed=0.0)
 
 
 def test_trial_from_perception_to_release_through_protocols_only(world):
