@@ -289,7 +289,7 @@ deploy:
     anti_windup: back_calculation, tracking_gain: 5.0}
   force: {min_n: 1.0, max_n: 20.0, ceiling_n: 30.0}
   slip: {enabled: true, friction_coefficient: 0.6, ratio_threshold: 0.8, boost_n: 2.0, decay_n_per_s: 2.0}
-  release: {below_n: 0.8, confirm_steps: 3}
+  release: {below_n: 0.8, confirm_steps: 3, unloaded_fraction: 0.3, pushed_factor: 2.0, support_min_n: 0.3}
   safety:
     workspace_min: [-0.5, -0.5, 0.005]
     workspace_max: [0.5, 0.5, 0.6]

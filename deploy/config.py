@@ -109,16 +109,38 @@ class ReleaseParams:
     """When to let go: once the object has been carried, the policy's grip force falling under
     ``below_n`` means release, but only after ``confirm_steps`` consecutive control steps say
     so (the grip and the pose hold meanwhile): one low sample of a stochastic policy mid-air
-    would otherwise drop the object."""
+    would otherwise drop the object. When the pads show that something else holds the object
+    (``supported``), the first low step releases: the object has been set down, and waiting
+    lets the next chunk, which sees the contact forces, lift it again.
+
+    Supported: the total pad shear leaves the band the carried object's weight put it in,
+    below ``unloaded_fraction`` of the carried shear (the support took the weight) or above
+    ``pushed_factor`` times it (the arm presses the object onto the support), and by at least
+    ``support_min_n``. The carried shear is a running mean of the total shear while lifted.
+    Tactile feedback only: with the gripper's force reading there is no shear, and the rule is off.
+    """
 
     below_n: float = 0.8
     confirm_steps: int = 3
+    unloaded_fraction: float = 0.3
+    pushed_factor: float = 2.0
+    support_min_n: float = 0.3
 
     def __post_init__(self) -> None:
         if self.below_n <= 0:
             raise ValueError(f"below_n: must be > 0, got {self.below_n}")
         if self.confirm_steps < 1:
             raise ValueError(f"confirm_steps: must be >= 1, got {self.confirm_steps}")
+        if not 0 <= self.unloaded_fraction < 1 or self.pushed_factor <= 1 or self.support_min_n < 0:
+            raise ValueError("unloaded_fraction must be in [0, 1), pushed_factor > 1, support_min_n >= 0")
+
+    def supported(self, shear_total: float, carried_shear: float | None) -> bool:
+        """Whether the pads' total shear says the object rests on (or is pressed onto) something."""
+        if carried_shear is None:
+            return False
+        off = abs(shear_total - carried_shear)
+        return off >= self.support_min_n and (shear_total <= self.unloaded_fraction * carried_shear
+                                              or shear_total >= self.pushed_factor * carried_shear)
 
 
 @dataclass(frozen=True)

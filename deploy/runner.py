@@ -131,6 +131,7 @@ class Runner:
         self.async_replan, self._pool, self._pending = async_replan, None, None
         self.result = TrialResult(grip_feedback="tactile" if self.online_tactile else "gripper_force")
         self._T_world_object0: np.ndarray | None = None
+        self._carried_shear: float | None = None  # running mean of the total pad shear while carried
         self._last_target: np.ndarray | None = None
 
     # ------------------------------------------------------------------ observe + perceive
@@ -307,12 +308,13 @@ class Runner:
         lifted = self.object_pose(obs)[2, 3] - self._T_world_object0[2, 3]
         self._max_lift = max(getattr(self, "_max_lift", 0.0), float(lifted))
         carried = self.result.steps > 3 and self._max_lift > 0.02
+        supported = self._track_support(carried, lifted, shear)
         grip_target = float(target.grip_force_n)
         pending = carried and grip_target < self.p.release.below_n
         if pending:
             self._low_force_steps += 1
-            if self._low_force_steps >= self.p.release.confirm_steps:
-                self.release(obs)
+            if self._low_force_steps >= self.p.release.confirm_steps or supported:
+                self.release(obs, "set down: the pads show a support" if supported else "")
                 return True
             # about to let go: hold the grip and the pose until the policy confirms the
             # release (moving on would push the object into the surface it is set down on)
@@ -325,13 +327,25 @@ class Runner:
             safe = self.safety.limit_target(start, target.T_base_tcp)
             self.robot.move_to(safe)
             self._last_target = safe
-        cmd = self.grip.step(grip_target, normal, shear)
+        # shear from a support pushing back is not the object slipping out of the grip
+        cmd = self.grip.step(grip_target, normal, np.zeros_like(shear) if supported else shear)
         self.gripper.set_force(self.safety.limit_grip_command(max(cmd.force_n, 0.0)))
         return False
 
-    def release(self, obs) -> None:
+    def _track_support(self, carried: bool, lifted: float, shear) -> bool:
+        """Whether the object rests on something (deploy.release.supported); while it is carried
+        clear of anything, the running mean of the total pad shear is its weight's share."""
+        if self.online_tactile is None or not carried:
+            return False
+        total = float(np.sum(shear))
+        supported = self.p.release.supported(total, self._carried_shear)
+        if not supported and lifted > 0.02:
+            self._carried_shear = total if self._carried_shear is None else 0.8 * self._carried_shear + 0.2 * total
+        return supported
+
+    def release(self, obs, why: str = "") -> None:
         self.gripper.set_position(OPEN_M)
-        self.result.events.append(f"released at step {self.result.steps}")
+        self.result.events.append(f"released at step {self.result.steps}" + (f" ({why})" if why else ""))
         T = obs["robot"].T_base_tcp.copy()
         for _ in range(int(round(0.6 / self.p.dt))):
             self.clock.wait(self.p.dt)

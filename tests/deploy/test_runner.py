@@ -183,7 +183,7 @@ class Blip(ScriptedPolicy):
 
 
 def _release_step(res) -> int:
-    return int([e for e in res.events if "released" in e][0].split("step ")[1])
+    return int([e for e in res.events if "released" in e][0].split("step ")[1].split()[0])
 
 
 def test_one_low_grip_sample_mid_air_does_not_release(world):
@@ -204,6 +204,47 @@ def test_one_low_grip_sample_mid_air_does_not_release(world):
     finally:
         third.close()
     assert _release_step(eager) < scripted  # with no confirmation the blip itself lets go
+
+
+def test_a_support_under_the_object_releases_at_the_first_low_step(world):
+    """Pads pressed by a support (shear far from the carried weight's) while the policy lets go:
+    release at once instead of waiting for confirm_steps, and no slip reflex on that shear."""
+    from deploy.config import ReleaseParams
+    from pipeline.tactile.force_model import AnalyticForceModel
+    from sim.config import SimConfig
+    from sim.robot_env import RobotWorld
+
+    def trial(w, pressed: bool):
+        r = _runner(w, ScriptedPolicy(), set())
+        r.__init__(r.policy, r.rig, w.scene.prompts, r.robot, r.gripper, r.cameras, r.tactile, r.p, r.clock,
+                   force_model=AnalyticForceModel(0.002, 0.0, 0.0, 0.8), data_fps=10.0)
+        measured = r.pad_forces
+
+        def pad_forces(obs):
+            normal, shear = measured(obs)
+            if pressed and r.policy.calls > 4:  # the release chunks: the cup is pushed onto a support
+                shear = shear + 5.0
+            return normal, shear
+
+        r.pad_forces = pad_forces
+        return r.run(max_s=6.0)
+
+    plain = trial(world, False)
+    twin = RobotWorld("stack", 100_002, SimConfig(distractors=(2, 2)))
+    try:
+        pressed = trial(twin, True)
+    finally:
+        twin.close()
+    assert plain.completed and pressed.completed
+    assert "set down" in " ".join(pressed.events) and "set down" not in " ".join(plain.events)
+    assert _release_step(pressed) < _release_step(plain)
+    # the rule itself: weight-sized shear is carried, a pushed or unloaded one is supported
+    rule = ReleaseParams()
+    assert not rule.supported(1.0, None) and not rule.supported(1.1, 1.0) and not rule.supported(0.9, 1.0)
+    assert rule.supported(2.5, 1.0) and rule.supported(0.2, 1.0)
+    assert not rule.supported(0.1, 0.3)  # under support_min_n from the carried value: noise
+    with pytest.raises(ValueError, match="pushed_factor"):
+        ReleaseParams(pushed_factor=1.0)
 
 
 def test_tactile_policy_without_a_force_model_fails_at_start(world):
