@@ -9,7 +9,7 @@
 tasks:
   # source: sim (simulated demonstrations) or a path to your own recordings in the raw format
   stack: {source: sim, episodes: 12, seed: 0}
-  weight_sort: {source: sim, episodes: 12, seed: 1000}
+  weight_sort: {source: sim, episodes: 24, seed: 1000}
 
 simulate:
   fps: 20

@@ -18,8 +18,10 @@ A trial starts from perception alone: the manipulated object's cloud gives the p
 force limit, and the grasp offset T_object_gripper is measured from the perceived object pose
 and the robot's TCP. While held, the object pose is the TCP pose through that offset (the
 object frame is the first cloud's centroid with world axes, as in the trajectories stage).
-The trial completes when the policy's force drops below ``release_below_n`` after the object
-was carried: the gripper opens and retreats.
+The trial completes when the policy's force stays below ``release.below_n`` for
+``release.confirm_steps`` steps after the object was carried, or drops below it while the pads
+show a support (``release.supported``): the gripper opens and retreats. A control step advances
+``data_fps / rate_hz * horizon.playback_speed`` actions of the plan.
 
 The runner sees only the adapters (deploy.interfaces) and a clock; it never imports sim.
 """
