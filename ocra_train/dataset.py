@@ -112,7 +112,7 @@ def object_centroids(object_cloud: np.ndarray, n_valid: np.ndarray | None, min_p
 def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetParams, index: int,
                  rotation: str = "registered") -> dict:
     """One episode's per-frame arrays (T, ...) under the dataset keys, plus its tactile cell size.
-    `rotation` "none" keeps the first frame's orientation throughout (tasks.<task>.rotation)."""
+    `rotation` "none" keeps the first frame's orientation throughout (dataset.rotation)."""
     try:
         clouds, _ = store.read_zarr(src.clouds)
         traj, _ = store.read_zarr(src.trajectory)

@@ -4,7 +4,8 @@
 
 Reads data/raw/<task> (videos, meta), data/clouds/<task>, data/trajectories/<task> and, when
 present, data/tactile_forces/<task>. Artifact data/dataset/<task>.zarr (layout in
-ocra_train/dataset.py); metrics/dataset/<task>.json: episodes, episodes_train/val, frames.
+ocra_train/dataset.py); metrics/dataset/<task>.json: episodes, episodes_train/val, frames,
+replaced_steps (trajectory steps bridged) and, with truth, label_pos_err_mm_max_median / _max.
 """
 
 from __future__ import annotations
