@@ -114,7 +114,8 @@ def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetPar
     """One episode's per-frame arrays (T, ...) under the dataset keys, plus its tactile cell size.
     `rotation` "none" keeps the first frame's orientation throughout (dataset.rotation)."""
     try:
-        clouds, _ = store.read_zarr(src.clouds)
+        names = ["object_cloud", "scene_cloud"] + (["n_valid"] if "n_valid" in store.open_zarr(src.clouds) else [])
+        clouds, _ = store.read_zarr(src.clouds, names)
         traj, _ = store.read_zarr(src.trajectory)
         poses = traj["poses"].astype(np.float64)
     except (FileNotFoundError, KeyError) as e:
@@ -178,9 +179,9 @@ def build_dataset(
     params: DatasetParams,
     task: str,
     manifest: dict | None = None,
-    rotation: str = "registered",
 ) -> dict:
-    """Write the dataset Zarr at `out_path`; returns a summary (episodes, frames, split)."""
+    """Write the dataset Zarr at `out_path`; returns a summary (episodes, frames, split).
+    The labels' rotation follows `params.rotation_for(task)`."""
     if not sources:
         raise DatasetError(f"task {task}: no episodes to build a dataset from")
     rig = read_rig(sources[0].episode.task_dir)
@@ -189,6 +190,7 @@ def build_dataset(
     if any(has_tactile) and not all(has_tactile):
         missing = [s.episode_id for s, h in zip(sources, has_tactile) if not h]
         raise DatasetError(f"task {task}: episodes {missing} have no tactile_forces artifact but others do")
+    rotation = params.rotation_for(task)
     episodes, cell_mm, replaced, label_err = [], None, 0, []
     with progress_bar(f"dataset {task}", total=len(sources)) as advance:
         for i, src in enumerate(sources):

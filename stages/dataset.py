@@ -28,23 +28,22 @@ def dataset_path(task: str) -> Path:
 
 
 def run(task: str, raw: Path, clouds: Path, trajectories: Path, tactile_forces: Path | None, out: Path,
-        params=None, rotation: str | None = None) -> dict:
-    """Build (or keep, when inputs and params are unchanged) the dataset of one task;
-    `rotation` defaults to dataset.rotation for the task."""
+        params=None) -> dict:
+    """Build (or keep, when inputs and params are unchanged) the dataset of one task."""
     from ocra_train.dataset import build_dataset, episode_sources
 
     params = params if params is not None else load_section(STAGE)
-    rotation = rotation or params.rotation_for(task)
     tactile = Path(tactile_forces) if tactile_forces is not None and Path(tactile_forces).is_dir() else None
     sources = episode_sources(list_episodes(raw), Path(clouds), Path(trajectories), tactile)
     inputs = {"raw": raw, "clouds": clouds, "trajectories": trajectories}
     if tactile is not None:
         inputs["tactile_forces"] = tactile
-    manifest = store.make_manifest(STAGE, {"dataset": params, "rotation": rotation}, inputs)
+    # the task's effective rotation mode is named beside the params (they hold every task's)
+    manifest = store.make_manifest(STAGE, {"dataset": params, "rotation": params.rotation_for(task)}, inputs)
     if store.is_fresh(out, manifest) and "summary" in (store.read_manifest(out) or {}):
         return store.read_manifest(out)["summary"]
     store.clean_stale_temporaries(Path(out).parent)
-    return build_dataset(sources, out, params, task, manifest=manifest, rotation=rotation)
+    return build_dataset(sources, out, params, task, manifest=manifest)
 
 
 def main(task: str = typer.Option(..., help="task name from params.yaml")) -> None:

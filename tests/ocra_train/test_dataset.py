@@ -101,9 +101,9 @@ def test_rotation_none_keeps_the_first_orientation_and_the_label_error_is_measur
     sources = episode_sources(list_episodes(dirs["raw"]), dirs["clouds"], dirs["trajectories"], dirs["tactile_forces"])
     params = DatasetParams(image_size=32, n_points=64, n_scene_points=96, rotation={"default": "registered", "toy": "none"})
     states = {}
-    for mode in ("registered", "none"):
+    for mode, task in (("registered", "other"), ("none", "toy")):  # the task picks the mode
         out = tmp_path / f"{mode}.zarr"
-        build_dataset(sources, out, params, "toy", rotation=mode)
+        build_dataset(sources, out, params, task)
         group, attrs = open_dataset(out)
         assert attrs["rotation"] == mode
         states[mode] = group[f"data/{STATE}"][...]
