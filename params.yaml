@@ -19,6 +19,7 @@ simulate:
   physics_dt: 0.002
   fast_render: true
   distractors: [2, 3]
+  weight_sort_white_side: left   # left | right | random (see docs/simulation.md)
   video: {crf: 16, pix_fmt: yuv444p, rgb_noise_std: 0.0}
   cameras:
     cam0:

@@ -25,7 +25,7 @@ def _policy_and_observation(seed: int = 0):
     from ocra_train.configuration import PolicyConfig
     from ocra_train.models.tactile_vit import TactileViTConfig
     from ocra_train.normalize import Normalizer, compute_stats
-    from ocra_train.observation import ACTION, MOTION, POINT_CLOUD, STATE, TACTILE
+    from ocra_train.observation import ACTION, MOTION, POINT_CLOUD, STATE, TACTILE, TACTILE_TOTALS
     from ocra_train.policy import DiffusionPolicy
 
     p = PolicyParams()
@@ -41,7 +41,7 @@ def _policy_and_observation(seed: int = 0):
         step_embed_dim=p.step_embed_dim, num_inference_steps=p.num_inference_steps,
     )
     rng = np.random.default_rng(seed)
-    dims = {ACTION: 10, STATE: 9, POINT_CLOUD: 4, MOTION: 9}
+    dims = {ACTION: 10, STATE: 9, POINT_CLOUD: 4, MOTION: 9, TACTILE_TOTALS: 6}
     stats = {k: compute_stats(rng.normal(size=(64, d))) for k, d in dims.items()}
     norm = Normalizer.from_stats(stats, {k: "min_max" for k in dims}, {POINT_CLOUD: [3]}, pinned=[ACTION])
     torch.manual_seed(seed)

@@ -44,7 +44,6 @@ class PolicyConfig:
     rgb_crop: int = 76
     n_pads: int = 2
     tactile_cell_mm: float = 0.4
-    tactile_force_scale_n: float = 10.0  # pad totals enter the tactile feature divided by this
     tactile_vit: dict[str, Any] = field(default_factory=dict)  # TactileViTConfig.to_dict()
     unet_dims: tuple[int, ...] = (32, 64, 128)
     unet_kernel_size: int = 5

@@ -28,6 +28,9 @@ TACTILE_FEATURES = "observation.tactile_features"
 # the object's motion between consecutive observation steps, derived from STATE inside the
 # policy (same layout as a relative action without the force); only its statistics are stored
 MOTION = "observation.motion"
+# each pad's total (normal, shear_x, shear_y) force in newtons, summed from TACTILE inside the
+# policy; only its statistics are stored (the carried weight shows in the shear totals)
+TACTILE_TOTALS = "observation.tactile_totals"
 
 
 def image_key(camera: str) -> str:

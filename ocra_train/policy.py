@@ -36,6 +36,7 @@ from ocra_train.observation import (
     STATE,
     TACTILE,
     TACTILE_FEATURES,
+    TACTILE_TOTALS,
     image_key,
     resize_rgb,
 )
@@ -97,7 +98,7 @@ class DiffusionPolicy(nn.Module):
         if c.uses_tactile:
             vit_cfg = TactileViTConfig.from_dict(c.tactile_vit) if c.tactile_vit else TactileViTConfig()
             self.tactile_encoder = seeded(3, lambda: TactileEncoder(
-                vit_cfg, visual_dim, c.n_pads, c.tactile_cell_mm, c.tactile_finetune, c.tactile_force_scale_n
+                vit_cfg, visual_dim, c.n_pads, c.tactile_cell_mm, c.tactile_finetune
             ))
             self.fusion = seeded(4, lambda: make_fusion(c.fusion, visual_dim, c.resfilm_alpha == "per_channel"))
             step_dim = self.fusion.out_dim
@@ -136,6 +137,13 @@ class DiffusionPolicy(nn.Module):
         points = self.normalizer.normalize(key, points)
         return points.reshape(B * S, -1, C)
 
+    def _normalize_pad_totals(self, features: torch.Tensor) -> torch.Tensor:
+        """Tactile features with their trailing pad totals (newtons) normalised by the train statistics."""
+        n = 3 * self.config.n_pads
+        if TACTILE_TOTALS not in self.normalizer:
+            raise KeyError(f"the normaliser has no '{TACTILE_TOTALS}' statistics: retrain this checkpoint")
+        return torch.cat([features[..., :-n], self.normalizer.normalize(TACTILE_TOTALS, features[..., -n:])], dim=-1)
+
     def encode_observation(self, batch: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """Observation window tensors (B, n_obs_steps, ...) -> global condition (B, n_obs * step_dim)."""
         c = self.config
@@ -159,11 +167,11 @@ class DiffusionPolicy(nn.Module):
             # (the ViT is the costliest part of a chunk: ~8 ms per pad-frame on 2 cores)
             k = c.tactile_obs_steps
             if TACTILE_FEATURES in batch:
-                f = batch[TACTILE_FEATURES][:, S - k :]
-                f_t = self.tactile_encoder(features=f.reshape(B * k, -1))
+                f = batch[TACTILE_FEATURES][:, S - k :].reshape(B * k, -1)
             else:
                 tac = batch[TACTILE][:, S - k :]
-                f_t = self.tactile_encoder(tac.reshape(B * k, *tac.shape[2:]))
+                f = self.tactile_encoder.vit_features(tac.reshape(B * k, *tac.shape[2:]))
+            f_t = self.tactile_encoder(self._normalize_pad_totals(f))
             fused = self.fusion(visual[:, S - k :], f_t.reshape(B, k, -1))
             earlier = visual[:, : S - k]
             if fused.shape[-1] != visual.shape[-1]:  # concat: no touch = zeros in the touch half

@@ -33,9 +33,9 @@ from ocra_train.checkpoint import EMA_NAME, NORMALIZER_NAME, WEIGHTS_NAME, load_
 from ocra_train.config import PolicyParams, TrainParams, variant_policy
 from ocra_train.configuration import PolicyConfig
 from ocra_train.normalize import Normalizer
-from ocra_train.observation import ACTION, MOTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, TACTILE_FEATURES
+from ocra_train.observation import ACTION, MOTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, TACTILE_FEATURES, TACTILE_TOTALS
 from ocra_train.policy import DiffusionPolicy
-from ocra_train.windows import PolicyDataset, open_dataset, read_stats
+from ocra_train.windows import PolicyDataset, open_dataset, read_stats, tactile_totals_stats
 
 SUMMARY_NAME = "summary.json"
 NORMALIZER_MODES = {ACTION: "min_max", STATE: "min_max", POINT_CLOUD: "min_max", SCENE_CLOUD: "min_max", MOTION: "min_max"}
@@ -77,8 +77,12 @@ def policy_config(policy: PolicyParams, dataset_attrs: dict, task: str, variant:
 
 
 def build_policy(config: PolicyConfig, dataset_path: Path, tactile_checkpoint: str, seed: int) -> DiffusionPolicy:
-    stats = read_stats(dataset_path)
-    norm = Normalizer.from_stats(stats, NORMALIZER_MODES, identity_features={POINT_CLOUD: [3]}, pinned=[ACTION])
+    stats, modes = read_stats(dataset_path), dict(NORMALIZER_MODES)
+    if config.uses_tactile:
+        # mean/std: the weight's shear (0.6 N empty vs 3 N weighted on Weight Sort) becomes a
+        # unit-scale input beside the grip's 5-9 N normal force instead of a few hundredths
+        stats[TACTILE_TOTALS], modes[TACTILE_TOTALS] = tactile_totals_stats(dataset_path), "mean_std"
+    norm = Normalizer.from_stats(stats, modes, identity_features={POINT_CLOUD: [3]}, pinned=[ACTION])
     torch.manual_seed(seed)
     policy = DiffusionPolicy(config, norm)
     if config.uses_tactile:

@@ -17,8 +17,8 @@ import torch
 
 from pipeline import store
 from ocra_train.dataset import DATASET_SCHEMA, STATS_KEYS, DatasetError
-from ocra_train.normalize import STAT_NAMES
-from ocra_train.observation import ACTION
+from ocra_train.normalize import STAT_NAMES, compute_stats
+from ocra_train.observation import ACTION, TACTILE
 
 
 def window_indices(
@@ -39,6 +39,18 @@ def window_indices(
 def read_stats(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
     group = store.open_zarr(path)
     return {k: {s: np.asarray(group[f"stats/{k}/{s}"][...]) for s in STAT_NAMES} for k in STATS_KEYS}
+
+
+def tactile_totals_stats(path: str | Path) -> dict[str, np.ndarray]:
+    """Statistics of each pad's total force (pads * 3 features) over the TRAIN episodes' frames."""
+    group, attrs = open_dataset(path)
+    if f"data/{TACTILE}" not in group:
+        raise DatasetError(f"{path}: dataset has no '{TACTILE}' (the task has no tactile_forces artifacts)")
+    ends = np.asarray(group["meta/episode_ends"][...])
+    starts = np.concatenate([[0], ends[:-1]])
+    tac = group[f"data/{TACTILE}"]
+    totals = [np.asarray(tac[starts[e] : ends[e]], np.float64).sum(axis=(-1, -2)) for e in attrs["train_episodes"]]
+    return compute_stats(np.concatenate(totals).reshape(-1, int(np.prod(tac.shape[1:3]))))
 
 
 def open_dataset(path: str | Path):

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pipeline.config import section
 
 TASKS = ("stack", "weight_sort")
+WHITE_SIDES = ("left", "right", "random")
 
 
 def _check_range(name: str, lo_hi: tuple[float, float], lo: float | None = None) -> None:
@@ -153,8 +154,14 @@ class SimConfig:
     cameras: dict[str, CameraPose] = field(default_factory=_default_cameras)
     sensor_depth: SensorDepthConfig = field(default_factory=SensorDepthConfig)
     demonstrator: DemoStyleConfig = field(default_factory=DemoStyleConfig)
+    # Weight Sort's white tray: on the left (x < 0) of the table, the right, or either (drawn
+    # per scene). A sorting station keeps its bins in place; with `random` the goal is the
+    # tray whose colour the weight names, a visual binding on top of the touch
+    weight_sort_white_side: str = "left"
 
     def __post_init__(self) -> None:
+        if self.weight_sort_white_side not in WHITE_SIDES:
+            raise ValueError(f"weight_sort_white_side: expected one of {WHITE_SIDES}, got {self.weight_sort_white_side!r}")
         if self.fps <= 0 or self.fps > 200:
             raise ValueError(f"fps: expected 1..200, got {self.fps}")
         for name in ("width", "height"):

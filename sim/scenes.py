@@ -350,8 +350,10 @@ def _layout_stack(rng: np.random.Generator) -> tuple[list[SceneObject], str, lis
     return [cup, box], "brown box", keepout
 
 
-def _layout_weight_sort(rng: np.random.Generator, weight_class: str) -> tuple[list[SceneObject], str, list[tuple]]:
-    white_left = rng.random() < 0.5
+def _layout_weight_sort(rng: np.random.Generator, weight_class: str, white_side: str = "random",
+                        ) -> tuple[list[SceneObject], str, list[tuple]]:
+    drawn_left = rng.random() < 0.5  # drawn in every mode: `random` keeps its scenes from before the option
+    white_left = drawn_left if white_side == "random" else white_side == "left"
     for _ in range(500):
         cx, cy = rng.uniform(-0.05, 0.05), rng.uniform(-0.13, -0.07)
         xw = (-1 if white_left else 1) * rng.uniform(0.095, 0.12)
@@ -409,7 +411,7 @@ def build_scene(task: str, rng: np.random.Generator, cfg: SimConfig | None = Non
             variant = "weighted" if rng.random() < 0.5 else "empty"
         if variant not in ("empty", "weighted"):
             raise ValueError(f"weight_sort variant must be 'empty' or 'weighted', got {variant!r}")
-        objects, place_on, keepout = _layout_weight_sort(rng, variant)
+        objects, place_on, keepout = _layout_weight_sort(rng, variant, cfg.weight_sort_white_side)
         prompts = Prompts("red cup", ("white tray", "black tray"))
         objects_xml = (_cup_xml(objects[0], 1.6 if variant == "empty" else 1.0)
                        + _box_xml(objects[1], "mat_tray_white") + _box_xml(objects[2], "mat_tray_black"))

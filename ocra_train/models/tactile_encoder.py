@@ -2,10 +2,13 @@
 
 f_t = LayerNorm(W_p [ViT(left), ViT(right)]) + W_l [totals(left), totals(right)]: the ViT's
 contact-pattern features plus each pad's total (normal, shear_x, shear_y) force, summed from
-its force field and divided by `force_scale_n`. The ViT's LayerNorms make its features
-largely blind to load magnitude (a 50 g and a 300 g cup press the same shape), while the
-grip-force action and weight-dependent goals hinge on exactly that magnitude; so the load
-gets its own un-normalised projection instead of being 6 of ~400 inputs of one LayerNorm.
+its force field. The ViT's LayerNorms make its features largely blind to load magnitude (a
+50 g and a 300 g cup press the same shape), while the grip-force action and weight-dependent
+goals hinge on exactly that magnitude; so the load gets its own un-normalised projection
+instead of being 6 of ~400 inputs of one LayerNorm. The totals come out of `vit_features` in
+newtons; the policy standardises them with the train split's statistics before `forward`
+(its normaliser key `observation.tactile_totals`): a carried weight's shear of 0.6 vs 3 N is
+then as large an input as the grip's 5-9 N normal force.
 
 The ViT is the MAE-pretrained encoder of the tactile stage (`policy.tactile: pretrained`) or
 the same architecture randomly initialised (`scratch`). Frozen by default
@@ -47,9 +50,9 @@ def load_vit(kind: str, checkpoint: str | Path, seed: int = 0) -> TactileViT:
 
 
 class TactileEncoder(nn.Module):
-    """Force fields (B, pads, 3, h, w) in newtons per cell -> (B, out_dim).
+    """Force fields (B, pads, 3, h, w) in newtons per cell -> features -> (B, out_dim).
 
-    `vit_features` and `project` are split so training can cache the frozen ViT's output.
+    `vit_features` and `forward` are split so training can cache the frozen ViT's output.
     """
 
     def __init__(
@@ -59,7 +62,6 @@ class TactileEncoder(nn.Module):
         n_pads: int = 2,
         cell_mm: float = 0.4,
         trainable: bool = False,
-        force_scale_n: float = 10.0,
     ) -> None:
         super().__init__()
         if vit_config.input_kind != "force_field":
@@ -74,7 +76,6 @@ class TactileEncoder(nn.Module):
         del self.vit.mask_token
         self.n_pads = n_pads
         self.cell_mm = cell_mm
-        self.force_scale_n = force_scale_n
         self.trainable = trainable
         self.vit.requires_grad_(trainable)
         self.project = nn.Sequential(nn.Linear(n_pads * vit_config.embed_dim, out_dim), nn.LayerNorm(out_dim))
@@ -97,7 +98,7 @@ class TactileEncoder(nn.Module):
         return self
 
     def vit_features(self, force_fields: torch.Tensor) -> torch.Tensor:
-        """(B, pads, 3, h, w) -> (B, pads * (D + 3)): pooled ViT features, then scaled pad totals."""
+        """(B, pads, 3, h, w) -> (B, pads * (D + 3)): pooled ViT features, then pad totals in newtons."""
         if force_fields.ndim != 5 or force_fields.shape[1] != self.n_pads:
             raise ValueError(f"expected (B, {self.n_pads}, 3, h, w) force fields, got {tuple(force_fields.shape)}")
         B = force_fields.shape[0]
@@ -107,11 +108,10 @@ class TactileEncoder(nn.Module):
         )
         with torch.set_grad_enabled(self.trainable and torch.is_grad_enabled()):
             f = self.vit(x)
-        totals = force_fields.float().sum(dim=(-1, -2)) / self.force_scale_n  # (B, pads, 3)
+        totals = force_fields.float().sum(dim=(-1, -2))  # (B, pads, 3)
         return torch.cat([f.reshape(B, -1), totals.reshape(B, -1)], dim=-1)
 
-    def forward(self, force_fields: torch.Tensor | None = None, features: torch.Tensor | None = None) -> torch.Tensor:
-        if features is None:
-            features = self.vit_features(force_fields)
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """`vit_features` output, its pad totals standardised -> (B, out_dim)."""
         n_load = 3 * self.n_pads
         return self.project(features[..., :-n_load]) + self.load_project(features[..., -n_load:])

@@ -51,9 +51,8 @@ def test_tactile_encoder_both_pads():
     ff = torch.rand(3, 2, 3, 12, 16) * 0.01
     feats = enc.vit_features(ff)
     assert feats.shape == (3, enc.feature_dim) == (3, 2 * (32 + 3))  # ViT features + totals per pad
-    torch.testing.assert_close(feats[:, -6:].reshape(3, 2, 3), ff.sum(dim=(-1, -2)) / 10.0)
-    assert enc(ff).shape == (3, 16)
-    assert torch.allclose(enc(features=feats), enc(ff), atol=1e-6)
+    torch.testing.assert_close(feats[:, -6:].reshape(3, 2, 3), ff.sum(dim=(-1, -2)))  # newtons
+    assert enc(feats).shape == (3, 16)
     assert not any(p.requires_grad for p in enc.vit.parameters())
     enc.train()
     assert not enc.vit.training  # frozen encoder always runs in eval mode

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from ocra_train.config import VARIANTS, variant_policy
-from ocra_train.observation import ACTION, TACTILE_FEATURES
+from ocra_train.observation import ACTION, TACTILE, TACTILE_FEATURES, TACTILE_TOTALS
 from ocra_train.synthetic import build_synthetic_dataset, tiny_policy_params, write_tiny_tactile_encoder
 from ocra_train.train import build_policy, cache_tactile_features, policy_config
 from ocra_train.windows import PolicyDataset, open_dataset
@@ -58,6 +58,23 @@ def test_predict_is_deterministic_for_a_seed(setup):
     assert not np.array_equal(a, policy.predict(obs, seed=4))
     with pytest.raises(KeyError, match="observation.tactile"):
         policy.predict({k: v for k, v in obs.items() if k != "observation.tactile"})
+
+
+def test_pad_totals_are_standardised_with_the_train_split(setup):
+    """The load projection sees each pad's total force at unit scale, not a few hundredths."""
+    policy, data = _make(setup)
+    frames = data.data[TACTILE][data.frames()]
+    totals = frames.double().sum(dim=(-1, -2)).reshape(len(frames), -1)
+    z = policy.normalizer.normalize(TACTILE_TOTALS, totals.float())
+    torch.testing.assert_close(z.mean(0), torch.zeros(6), atol=1e-4, rtol=0)
+    varies = totals.std(0) > 1e-3  # a constant total is only centred (normalize.EPS)
+    assert varies.any()
+    torch.testing.assert_close(z.std(0, unbiased=False)[varies], torch.ones(int(varies.sum())), atol=1e-3, rtol=0)
+    feats = cache_tactile_features(policy, {TACTILE: frames[:3]})
+    torch.testing.assert_close(feats[:, -6:], totals[:3].float(), rtol=1e-5, atol=1e-6)  # newtons in the cache
+    del policy.normalizer.scale[TACTILE_TOTALS]
+    with pytest.raises(KeyError, match="retrain"):
+        policy.encode_observation(data.batch(torch.arange(2)))
 
 
 def test_initialisation_is_deterministic_for_a_seed(setup):

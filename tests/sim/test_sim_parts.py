@@ -110,6 +110,20 @@ def test_weight_classes_look_identical_but_weigh_differently():
     assert a.extra == {"weight_class": "empty", "cup_mass_kg": 0.05}
 
 
+def test_weight_sort_white_side_fixes_or_draws_the_trays():
+    def trays(side, seed):
+        scene = build_scene("weight_sort", np.random.default_rng(seed), SimConfig(weight_sort_white_side=side))
+        return {o.name: o.pos for o in scene.objects}
+
+    for seed in range(6):
+        left, right = trays("left", seed), trays("right", seed)
+        assert left["white tray"][0] < 0 < left["black tray"][0]
+        assert right["white tray"][0] > 0 > right["black tray"][0]
+    assert {trays("random", s)["white tray"][0] < 0 for s in range(8)} == {True, False}
+    with pytest.raises(ValueError, match="weight_sort_white_side"):
+        SimConfig(weight_sort_white_side="middle")
+
+
 def test_gripper_is_swappable_and_robot_is_built():
     xml = scene_xml("stack", np.random.default_rng(0), SimConfig(), gripper="demonstrator")
     assert "demo_hand" in xml and "demo_pad_left" in xml
