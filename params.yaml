@@ -273,6 +273,9 @@ train:
   ema_power: 0.75
   ema_max_decay: 0.9999
   checkpoint_every: 250
+  # Stack: mirrored windows (ocra_train/augment.py; 10 of its 12 demos carry the cup leftwards).
+  # Not Weight Sort: its trays sit on fixed sides
+  mirror_x: {default: 0.0, stack: 0.5}
   log_every: 25
   val_every: 250
   eval_stride: 2

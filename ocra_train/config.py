@@ -160,6 +160,10 @@ class TrainParams:
     # variants trained at once, one process each; null = one per core (OCRA_WORKERS overrides).
     # Small networks use one core each far better than two cores together.
     workers: int | None = None
+    # fraction of training windows reflected through the world's x = 0 plane, per task name
+    # ("default" for the others); 0 = off. Only for x-symmetric tasks (ocra_train.augment);
+    # RGB variants always train unmirrored
+    mirror_x: dict[str, float] = field(default_factory=lambda: {"default": 0.0})
     # variants to train, per task name ("default" for the others); names from VARIANTS
     variants: dict[str, list[str]] = field(
         default_factory=lambda: {
@@ -176,6 +180,11 @@ class TrainParams:
             raise ValueError("variants needs a 'default' entry")
         if self.workers is not None and self.workers < 1:
             raise ValueError(f"workers: must be >= 1 or null, got {self.workers}")
+        if "default" not in self.mirror_x:
+            raise ValueError("mirror_x needs a 'default' entry")
+        for task, frac in self.mirror_x.items():
+            if not 0.0 <= frac <= 1.0:
+                raise ValueError(f"mirror_x.{task}: a fraction of windows in [0, 1], got {frac}")
         for task, names in self.variants.items():
             unknown = [n for n in names if n not in VARIANTS]
             if unknown:
@@ -183,6 +192,9 @@ class TrainParams:
 
     def variants_for(self, task: str) -> list[str]:
         return list(self.variants.get(task, self.variants["default"]))
+
+    def mirror_for(self, task: str) -> float:
+        return float(self.mirror_x.get(task, self.mirror_x["default"]))
 
 
 @section("export")

@@ -29,6 +29,7 @@ import torch
 
 from pipeline import store
 from pipeline.progress import progress_bar
+from ocra_train.augment import mirror_x
 from ocra_train.checkpoint import EMA_NAME, NORMALIZER_NAME, WEIGHTS_NAME, load_checkpoint, save_checkpoint, save_weights
 from ocra_train.config import PolicyParams, TrainParams, variant_policy
 from ocra_train.configuration import PolicyConfig
@@ -129,10 +130,19 @@ def cache_tactile_features(policy: DiffusionPolicy, data: dict[str, torch.Tensor
     return torch.cat(out).clone()
 
 
+def mirror_fraction(config: PolicyConfig, train: TrainParams) -> float:
+    """The fraction of this variant's windows mirrored: none for RGB (a flipped view is no camera's)."""
+    return 0.0 if config.obs == "rgb" else train.mirror_for(config.task)
+
+
 def run_hash(config: PolicyConfig, train: TrainParams, dataset_path: Path, encoder: Path | None = None) -> str:
     """What a finished run is reused for: its config, the train params that change the result,
     the dataset and, for variants that start from it, the pretrained tactile encoder."""
-    tp = {k: v for k, v in train.__dict__.items() if k not in ("variants", "threads", "workers", "checkpoint_every")}
+    skip = ("variants", "mirror_x", "threads", "workers", "checkpoint_every")
+    tp = {k: v for k, v in train.__dict__.items() if k not in skip}
+    mirror = mirror_fraction(config, train)
+    if mirror > 0:  # only this run's own fraction: a run without it keeps its hash
+        tp["mirror_x"] = mirror
     key = {"config": config.to_dict(), "train": tp, "dataset": store.hash_path(dataset_path)}
     if config.tactile == "pretrained" and encoder is not None:
         key["encoder"] = store.hash_path(Path(encoder))
@@ -190,6 +200,7 @@ def train_variant(
         for ds in (ds_train, ds_val):
             ds.obs_keys = [k for k in ds.obs_keys if k != TACTILE]
         ds_train.data.pop(TACTILE)  # shared by both splits
+    mirror = mirror_fraction(config, train)
     params = [p for p in policy.parameters() if p.requires_grad]
     # ResFiLM's alpha starts at 0 and grows only once gamma/beta have found a useful direction
     # (a saddle at 0); a larger step for this one scalar lets touch in within a short CPU run
@@ -213,7 +224,10 @@ def train_variant(
             torch.manual_seed(train.seed * 1_000_003 + step)
             for g in opt.param_groups:
                 g["lr"] = train.lr * g["lr_scale"] * lr_factor(step, train.warmup_steps, train.steps)
-            loss = policy.compute_loss(ds_train.batch(_batch_rows(len(ds_train), train.batch_size, train.seed, step), extra))
+            batch = ds_train.batch(_batch_rows(len(ds_train), train.batch_size, train.seed, step), extra)
+            if mirror > 0:
+                batch = mirror_x(batch, torch.rand(len(batch[ACTION])) < mirror)
+            loss = policy.compute_loss(batch)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(params, 1.0)

@@ -4,8 +4,8 @@ f_t = LayerNorm(W_p [ViT(left), ViT(right)]) + W_l [totals(left), totals(right)]
 contact-pattern features plus each pad's total (normal, shear_x, shear_y) force, summed from
 its force field. The ViT's LayerNorms make its features largely blind to load magnitude (a
 50 g and a 300 g cup press the same shape), while the grip-force action and weight-dependent
-goals hinge on exactly that magnitude; so the load gets its own un-normalised projection
-instead of being 6 of ~400 inputs of one LayerNorm. The totals come out of `vit_features` in
+goals hinge on exactly that magnitude; so the load gets its own projection instead of being
+6 of ~400 inputs of one LayerNorm. The totals come out of `vit_features` in
 newtons; the policy standardises them with the train split's statistics before `forward`
 (its normaliser key `observation.tactile_totals`): a carried weight's shear of 0.6 vs 3 N is
 then as large an input as the grip's 5-9 N normal force.
