@@ -52,8 +52,17 @@ class HorizonParams:
 
     execute_steps: int | None = None  # None: the policy's own n_action_steps
     playback_speed: float = 0.5
+    # control steps between the observation a chunk is predicted from and the step that starts
+    # executing it; the prediction runs in the background meanwhile (the first `lead` control
+    # steps of the chunk are skipped). With 1 a prediction (~86 ms on 2 cores) must finish
+    # beside one step's perception, and the re-planning steps wait for it; 2 gives it two steps
+    # but plans from older observations: measured, bench p95 128 -> 113 ms, Stack 90 % either
+    # way, Weight Sort (4-action chunks) 100 -> 70 %. Capped so a chunk keeps one action
+    replan_lead_steps: int = 1
 
     def __post_init__(self) -> None:
+        if self.replan_lead_steps < 1:
+            raise ValueError(f"replan_lead_steps: expected >= 1, got {self.replan_lead_steps}")
         if self.execute_steps is not None and self.execute_steps < 1:
             raise ValueError(f"execute_steps: expected >= 1 or null, got {self.execute_steps}")
         if not 0 < self.playback_speed <= 1:

@@ -128,9 +128,13 @@ class Runner:
         # of them at the demonstrations' speed, fewer at a lower playback speed (at least one)
         frames_per_step = (data_fps or self.p.rate_hz) / self.p.rate_hz * self.p.horizon.playback_speed
         self.stride = max(1, int(round(frames_per_step)))
+        # at most what leaves a chunk at least one action after the skipped steps
+        fits = max(1, (self.cfg.n_action_steps - 1) // self.stride)
+        self.replan_lead = min(self.p.horizon.replan_lead_steps, fits)
         self.history: deque = deque(maxlen=self.cfg.n_obs_steps)
         self.plan: deque = deque()
         self.async_replan, self._pool, self._pending = async_replan, None, None
+        self._pending_step = 0  # the control step whose observation the pending chunk is from
         self.result = TrialResult(grip_feedback="tactile" if self.online_tactile else "gripper_force")
         self._T_world_object0: np.ndarray | None = None
         self._carried_shear: float | None = None  # running mean of the total pad shear while carried
@@ -213,9 +217,9 @@ class Runner:
         return self.policy.actions_to_poses(T_now, chunk)
 
     def _start_replan(self) -> None:
-        """Pipelined re-planning: predict from this step's window while the last target of the
-        current plan executes and the next observation comes in; the chunk is then used one
-        control step later than it was observed, so its first step's poses are skipped."""
+        """Pipelined re-planning: predict from this step's window while the plan's last
+        `replan_lead` targets execute and the next observations come in; the chunk is then
+        used that many control steps after it was observed, so those steps' poses are skipped."""
         if self.async_replan and self._pending is None:
             if self._pool is None:
                 from concurrent.futures import ThreadPoolExecutor
@@ -223,10 +227,11 @@ class Runner:
                 self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="replan")
             args = (self._window(), self._pose_now.copy(), self.seed + self.result.steps)
             self._pending = self._pool.submit(self._predict, *args)
+            self._pending_step = self.result.steps
 
     def _next_plan(self) -> None:
         if self._pending is not None:
-            (poses, forces), skip = self._pending.result(), 1
+            (poses, forces), skip = self._pending.result(), self.result.steps - self._pending_step
             self._pending = None
         else:
             (poses, forces), skip = self.predict(), 0
@@ -305,7 +310,7 @@ class Runner:
         if not self.plan:
             self._next_plan()
         target = self.plan.popleft()
-        if not self.plan:
+        if len(self.plan) < self.replan_lead:
             self._start_replan()
         lifted = self.object_pose(obs)[2, 3] - self._T_world_object0[2, 3]
         self._max_lift = max(getattr(self, "_max_lift", 0.0), float(lifted))
