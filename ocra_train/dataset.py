@@ -114,8 +114,7 @@ def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetPar
     """One episode's per-frame arrays (T, ...) under the dataset keys, plus its tactile cell size.
     `rotation` "none" keeps the first frame's orientation throughout (dataset.rotation)."""
     try:
-        names = ["object_cloud", "scene_cloud"] + (["n_valid"] if "n_valid" in store.open_zarr(src.clouds) else [])
-        clouds, _ = store.read_zarr(src.clouds, names)
+        clouds, _ = store.read_zarr(src.clouds, ["object_cloud", "scene_cloud", "n_valid"])
         traj, _ = store.read_zarr(src.trajectory)
         poses = traj["poses"].astype(np.float64)
     except (FileNotFoundError, KeyError) as e:
@@ -132,7 +131,7 @@ def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetPar
     if "flagged" in traj and "recovered" in traj:  # registration's quality gate, per step
         bad = np.asarray(traj["flagged"], bool) & ~np.asarray(traj["recovered"], bool)
     poses, replaced = clean_trajectory(poses, bad, params.max_step_rotation_deg, params.max_step_translation_m,
-                                       params.smooth_steps, object_centroids(obj, clouds.get("n_valid")),
+                                       params.smooth_steps, object_centroids(obj, clouds["n_valid"]),
                                        params.anchor_window)
     if rotation == "none":
         poses[:, :3, :3] = poses[0, :3, :3]

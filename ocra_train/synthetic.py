@@ -92,7 +92,9 @@ def write_synthetic_artifacts(
         obj[:, n_cup + len(bins[0]) :, :3], obj[:, n_cup + len(bins[0]) :, 3] = bins[1], 3
         table = np.c_[rng.uniform(-0.3, 0.3, (n_scene_points - n_points, 2)), np.zeros(n_scene_points - n_points)]
         scene = np.concatenate([obj[:, :, :3], np.broadcast_to(table, (n_frames, *table.shape))], axis=1)
-        store.write_zarr(dirs["clouds"] / f"{eid}.zarr", {"object_cloud": obj, "scene_cloud": scene.astype(np.float32)},
+        store.write_zarr(dirs["clouds"] / f"{eid}.zarr",
+                         {"object_cloud": obj, "scene_cloud": scene.astype(np.float32),
+                          "n_valid": np.full(n_frames, n_points, np.int32)},
                          frame_axes={"object_cloud": 1, "scene_cloud": 1})
         rel = np.stack([poses[t + 1] @ np.linalg.inv(poses[t]) for t in range(n_frames - 1)])
         store.write_zarr(dirs["trajectories"] / f"{eid}.zarr", {"poses": poses, "relative": rel},

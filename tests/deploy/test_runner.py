@@ -106,7 +106,7 @@ def world():
     w.close()
 
 
-def _runner(world, policy, calls, params=None, data_fps=10.0):
+def _runner(world, policy, calls, params=None, data_fps=10.0, force_model=None):
     from deploy.config import DeployParams
     from deploy.interfaces import make_adapter
     from deploy.runner import Runner
@@ -119,7 +119,7 @@ def _runner(world, policy, calls, params=None, data_fps=10.0):
     cams = {c: Guard(make_adapter("camera", "sim", p, world=world, camera=c), "camera", calls) for c in rig.camera_names}
     pads = {k: Guard(make_adapter("tactile", "sim", p, world=world, pad=k), "tactile", calls) for k in rig.tactile_pads}
     return Runner(policy, rig, world.scene.prompts, robot, grip, cams, pads, p, SimClock(world), seed=0,
-                  data_fps=data_fps)
+                  data_fps=data_fps, force_model=force_model)
 
 
 def test_playback_speed_sets_the_actions_per_control_step(world):
@@ -215,9 +215,7 @@ def test_a_support_under_the_object_releases_at_the_first_low_step(world):
     from sim.robot_env import RobotWorld
 
     def trial(w, pressed: bool):
-        r = _runner(w, ScriptedPolicy(), set())
-        r.__init__(r.policy, r.rig, w.scene.prompts, r.robot, r.gripper, r.cameras, r.tactile, r.p, r.clock,
-                   force_model=AnalyticForceModel(0.002, 0.0, 0.0, 0.8), data_fps=10.0)
+        r = _runner(w, ScriptedPolicy(), set(), force_model=AnalyticForceModel(0.002, 0.0, 0.0, 0.8))
         measured = r.pad_forces
 
         def pad_forces(obs):
