@@ -1,17 +1,77 @@
-"""The `tasks` section of params.yaml: which tasks exist and where their raw episodes come from.
+"""The `tasks` section of params.yaml: which tasks exist, where their raw episodes come from,
+and each task's robot-side definition (its *spec*).
 
 A task is either simulated (`source: sim`) or points at a folder of the user's own recordings
 in the raw format (`source: /path/to/my_task`). Every stage then reads `raw_dir(task)`.
+
+The spec is data, so that a recorded task on real hardware has it too: the text prompts, how
+the dataset labels rotation, the robot's pre-grasp and grasp relative to the *perceived*
+object, and the release rule. Deploy and the dataset read it from here; nothing else branches
+on a task's name. A simulated task's world (scene, demonstrator, truth judge) is code: one
+module in sim/tasks/ named by `world` (default: the task's own name).
+
+    tasks:
+      stack:
+        source: sim
+        episodes: 12
+        seed: 0
+        prompts: {manipulated: red cup, context: [brown box]}
+        rotation: none                     # registered | none
+        grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10}
+        release: set_down                  # set_down | policy_force | hold
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from pipeline.config import ParamsError, load_section, register_section_type
+from pipeline.formats import Prompts
 
 DATA_ROOT = Path("data")
+
+ROTATION_MODES = ("registered", "none")
+GRASP_APPROACHES = ("top",)
+# set_down: release when the policy's grip force stays low after the carry, or drops while the
+#   pads show a support (deploy.release holds the thresholds);
+# policy_force: release only when the policy's force stays low (no tactile support check);
+# hold: never release (a tool task: the trial completes when the motion ends).
+RELEASE_RULES = ("set_down", "policy_force", "hold")
+
+
+@dataclass(frozen=True)
+class PromptSpec:
+    """What the object detector and the online masks are told (the raw format's prompts)."""
+
+    manipulated: str = ""
+    context: tuple[str, ...] = ()
+
+    def to_prompts(self) -> Prompts:
+        return Prompts(self.manipulated, tuple(self.context))
+
+
+@dataclass(frozen=True)
+class GraspSpec:
+    """The robot's pre-grasp and grasp, relative to the perceived object at the first frame.
+
+    The object frame is the perceived one (the trajectories stage's: its cloud's centroid,
+    world axes). ``offset_m`` moves the grasp point in that frame (e.g. onto a handle);
+    ``yaw_deg`` turns the gripper about the approach axis.
+    """
+
+    approach: str = "top"  # top: descend along the world's -z onto the object
+    below_top_m: float = 0.035  # the grasp point, this far below the object's perceived top
+    pregrasp_m: float = 0.10  # the pre-grasp, this far back along the approach from the grasp
+    min_height_m: float = 0.03  # never grasp lower than this above the table
+    offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.approach not in GRASP_APPROACHES:
+            raise ValueError(f"grasp.approach must be one of {', '.join(GRASP_APPROACHES)}, got {self.approach!r}")
+        if self.pregrasp_m < 0 or self.below_top_m < 0:
+            raise ValueError("grasp.pregrasp_m and grasp.below_top_m must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -19,14 +79,26 @@ class TaskSpec:
     source: str = "sim"  # "sim" or a path to a raw task folder (<task>/rig.json, episodes/)
     episodes: int = 10  # simulated episodes (ignored for recorded tasks)
     seed: int = 0  # first simulation seed; episode i uses seed + i
+    world: str | None = None  # sim/tasks/<world>.py; default: the task's own name
+    prompts: PromptSpec | None = None  # None: a simulated task's world says them
+    rotation: str = "registered"  # how the dataset labels rotation (none: translation only)
+    grasp: GraspSpec = field(default_factory=GraspSpec)
+    release: str = "set_down"
 
     def __post_init__(self) -> None:
         if self.episodes <= 0:
             raise ValueError(f"episodes must be positive, got {self.episodes}")
+        if self.rotation not in ROTATION_MODES:
+            raise ValueError(f"rotation must be one of {', '.join(ROTATION_MODES)}, got {self.rotation!r}")
+        if self.release not in RELEASE_RULES:
+            raise ValueError(f"release must be one of {', '.join(RELEASE_RULES)}, got {self.release!r}")
 
     @property
     def simulated(self) -> bool:
         return self.source == "sim"
+
+    def world_name(self, task: str) -> str:
+        return self.world or task
 
 
 register_section_type("tasks", dict[str, TaskSpec])
