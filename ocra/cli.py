@@ -31,6 +31,7 @@ def _register_optional() -> None:
     groups = [
         ("ocra.commands.sim", "sim"),
         ("ocra.commands.perceive", None),
+        ("ocra.commands.calibrate", None),
         ("ocra.commands.show", "show"),
         ("ocra.commands.tactile", "tactile"),
         ("ocra.commands.train", "train"),

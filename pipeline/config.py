@@ -33,6 +33,7 @@ SECTION_MODULES: list[str] = [
     "pipeline.tactile.config",
     "ocra_train.config",
     "deploy.config",
+    "pipeline.calibration.config",
 ]
 
 _SECTIONS: dict[str, type] = {}
