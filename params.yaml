@@ -11,6 +11,14 @@ tasks:
   stack: {source: sim, episodes: 12, seed: 0}
   weight_sort: {source: sim, episodes: 24, seed: 1000}
 
+# Where each stage's per-episode work runs (docs/scale.md): local (a process pool, one worker per
+# core) or ray (one Ray task per episode; ray.address: auto for a running cluster, unset to
+# start one here). Same bytes either way, so no stage lists this section under `params:`.
+executor:
+  backend: local
+  max_retries: 2        # ray: re-runs of an episode whose worker died before the stage fails naming it
+  ray: {address: null, num_cpus: null}
+
 simulate:
   fps: 20
   width: 224

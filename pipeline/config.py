@@ -24,6 +24,7 @@ DEFAULT_PARAMS = Path("params.yaml")
 # Modules that declare sections; imported by validate_all so every section is checked.
 SECTION_MODULES: list[str] = [
     "pipeline.tasks",
+    "pipeline.executor",
     "sim.config",
     "sim.tactile.config",
     "pipeline.depth.config",

@@ -1,8 +1,17 @@
-"""Runs per-episode work inside a stage: a local process pool, one worker per core by default.
+"""Runs per-episode work inside a stage: a local process pool (default) or Ray tasks.
 
-Results come back in input order whatever order the workers finish in, so artifacts and metrics
-do not depend on scheduling. `workers=1` runs inline (debuggers, tests, GL contexts).
-Workers start with `spawn` so each creates its own GL context / torch threads cleanly.
+`executor.backend` in params.yaml picks the engine: `local` maps over a process pool, one
+worker per core; `ray` submits one Ray task per item to a running cluster
+(`executor.ray.address`, e.g. `auto`) or to a Ray started on this machine
+(pipeline/ray_executor.py). Either way results come back in input order whatever order the
+workers finish in, so artifacts and metrics do not depend on scheduling or on the backend.
+`workers=1` runs inline (debuggers, tests, GL contexts). Local workers start with `spawn` so
+each creates its own GL context / torch threads cleanly.
+
+A worker process that dies (killed, out of memory, a crash in native code) fails the map with
+`WorkerDied`, which names the items that did not finish; Ray first re-runs such an item up to
+`executor.max_retries` times. An exception raised by `fn` itself is never retried: it is the
+item's own error (bad input) and is raised as is.
 """
 
 from __future__ import annotations
@@ -11,17 +20,60 @@ import multiprocessing as mp
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from typing import Any, TypeVar
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from typing import Any, Literal, TypeVar
 
+from pipeline.config import load_section, params_path, section
 from pipeline.progress import progress_bar
 
 T = TypeVar("T")
 R = TypeVar("R")
 
 
+@dataclass(frozen=True)
+class RayParams:
+    # None: start a Ray on this machine for the stage; "auto": the cluster this machine belongs
+    # to; "ray://head:10001": a remote cluster through Ray Client. The data folders must be at
+    # the same paths on every node (a shared filesystem), relative to the same working directory.
+    address: str | None = None
+    # CPUs of a Ray started here (None: every core); ignored when connecting to a cluster
+    num_cpus: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.num_cpus is not None and self.num_cpus < 1:
+            raise ValueError(f"ray.num_cpus must be at least 1, got {self.num_cpus}")
+        if self.address is not None and self.num_cpus is not None:
+            raise ValueError("ray.num_cpus applies only to a Ray started here: set address or num_cpus, not both")
+
+
+@section("executor")
+@dataclass(frozen=True)
+class ExecutorParams:
+    backend: Literal["local", "ray"] = "local"
+    # ray: how many times an item whose worker died is re-run before the stage fails naming it
+    max_retries: int = 2
+    ray: RayParams = field(default_factory=RayParams)
+
+    def __post_init__(self) -> None:
+        if self.max_retries < 0:
+            raise ValueError(f"max_retries must be 0 or more, got {self.max_retries}")
+
+
+class WorkerDied(RuntimeError):
+    """A worker process died before finishing some items; the message names them."""
+
+
 def default_workers() -> int:
     env = os.environ.get("OCRA_WORKERS")
     return max(1, int(env)) if env else max(1, os.cpu_count() or 1)
+
+
+def configured_executor() -> ExecutorParams:
+    """The executor section of params.yaml; the defaults (local) where there is no params file."""
+    if not params_path().is_file():
+        return ExecutorParams()
+    return load_section("executor")
 
 
 def _init_worker() -> None:
@@ -41,10 +93,30 @@ def run_map(
     items: Sequence[T],
     workers: int | None = None,
     desc: str = "episodes",
+    names: Sequence[str] | None = None,
+    executor: ExecutorParams | None = None,
 ) -> list[R]:
-    """Apply fn to every item with a progress bar; fn must be a module-level function."""
+    """Apply fn to every item with a progress bar; fn must be a module-level function.
+
+    `names` label the items in errors (default: their index); `executor` overrides params.yaml's
+    section. An explicit `workers=1` always runs inline, whatever the backend.
+    """
     items = list(items)
-    workers = min(default_workers() if workers is None else workers, max(1, len(items)))
+    names = [str(n) for n in names] if names is not None else [f"item {i}" for i in range(len(items))]
+    if len(names) != len(items):
+        raise ValueError(f"run_map: {len(names)} names for {len(items)} items")
+    if not items:
+        return []
+    executor = executor or configured_executor()
+    if executor.backend == "ray" and workers != 1:
+        from pipeline.ray_executor import ray_map
+
+        return ray_map(fn, items, names, executor, desc)
+    workers = min(default_workers() if workers is None else workers, len(items))
+    return _local_map(fn, items, names, workers, desc)
+
+
+def _local_map(fn: Callable[[T], R], items: list[T], names: list[str], workers: int, desc: str) -> list[R]:
     results: list[Any] = [None] * len(items)
     with progress_bar(desc, total=len(items)) as advance:
         if workers <= 1:
@@ -55,7 +127,15 @@ def run_map(
         ctx = mp.get_context("spawn")
         with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
             futures = {pool.submit(fn, it): i for i, it in enumerate(items)}
-            for fut in as_completed(futures):
-                results[futures[fut]] = fut.result()
-                advance()
+            finished: set[int] = set()
+            try:
+                for fut in as_completed(futures):
+                    results[futures[fut]] = fut.result()
+                    finished.add(futures[fut])
+                    advance()
+            except BrokenProcessPool:
+                lost = [names[i] for i in sorted(set(range(len(items))) - finished)]
+                raise WorkerDied(f"{desc}: a worker process died; unfinished: {', '.join(lost)} "
+                                 "(re-run the stage: finished items are kept)") from None
     return results
+

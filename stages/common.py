@@ -3,7 +3,8 @@
 A stage provides `process(job) -> dict` that writes the job's artifact at `job.out_path`
 (atomically, with `job.manifest`) and returns that episode's metrics. `run_episodes` skips
 episodes whose artifact manifest matches (same stage, params and input hashes) and reuses the
-metrics saved in that manifest, so a re-run after a crash only redoes what is missing.
+metrics saved in that manifest, so a re-run after a crash only redoes what is missing. The
+episodes run on the executor that params.yaml's `executor` section names (pipeline/executor.py).
 """
 
 from __future__ import annotations
@@ -66,7 +67,12 @@ def run_episodes(
             import shutil
 
             shutil.rmtree(p) if p.is_dir() else p.unlink()
-    fresh = run_map(process, jobs, workers=workers, desc=f"{stage} {raw.name}") if jobs else []
+    try:
+        fresh = run_map(process, jobs, workers=workers, desc=f"{stage} {raw.name}",
+                        names=[f"{raw.name}/{job.episode.episode_id}" for job in jobs])
+    finally:
+        # a worker that died mid-episode left its temporary behind (its retry wrote the artifact)
+        store.clean_stale_temporaries(out_dir)
     done = dict(cached)
     for job, metrics in zip(jobs, fresh):
         done[job.episode.episode_id] = metrics

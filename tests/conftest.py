@@ -47,3 +47,15 @@ def write_synthetic_task(root: Path, task: str = "toy", episodes: int = 1, n_fra
 @pytest.fixture
 def toy_task(tmp_path: Path) -> Path:
     return write_synthetic_task(tmp_path)
+
+
+@pytest.fixture(scope="session")
+def ray_session():
+    """One local Ray (2 CPUs, no dashboard) for every test that maps on the ray backend."""
+    ray = pytest.importorskip("ray")
+    from pipeline.executor import ExecutorParams, RayParams
+    from pipeline.ray_executor import connect
+
+    connect(ExecutorParams(backend="ray", ray=RayParams(num_cpus=2)))
+    yield ray
+    ray.shutdown()
