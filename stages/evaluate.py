@@ -75,8 +75,9 @@ class SimClock:
 
 
 def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim_cfg=None,
-              force_model=None, video_path: Path | None = None) -> dict:
-    """One closed-loop trial; returns the classification and the loop's figures."""
+              force_model=None, video_path: Path | None = None, spec=None) -> dict:
+    """One closed-loop trial; returns the classification and the loop's figures. ``spec``: the
+    task's TaskSpec (its grasp and release rule; default: params.yaml's tasks.<task>)."""
     from deploy.interfaces import make_adapter
     from deploy.runner import Runner
     from sim.robot_env import RobotWorld, truth_success
@@ -92,7 +93,7 @@ def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim
         pads = {p: make_adapter("tactile", "sim", deploy_params, world=world, pad=p) for p in rig.tactile_pads}
         runner = Runner(policy, rig, world.scene.prompts, robot, gripper, cams, pads, deploy_params,
                         SimClock(world), force_model=force_model, seed=seed,
-                        record_video=video_path is not None, data_fps=world.cfg.fps)
+                        record_video=video_path is not None, data_fps=world.cfg.fps, spec=spec or task_spec(task))
         res = runner.run(eval_params.max_trial_s)
         verdict = truth_success(world, res.stop_reason, res.completed)
         if video_path is not None and res.frames:

@@ -103,8 +103,9 @@ def check() -> None:
 def run(
     policy_dir: Path = typer.Argument(..., help="a frozen export (config.json + model.safetensors)"),
     rig: Path = typer.Option(..., help="the real rig's rig.json (cameras, pads, T_world_robot_base)"),
-    manipulated: str = typer.Option(..., help="text prompt of the object to move"),
-    context: list[str] = typer.Option(None, help="text prompts of the context objects"),
+    task: str = typer.Option(None, help="the task in params.yaml whose grasp, release rule and prompts to use"),
+    manipulated: str = typer.Option(None, help="text prompt of the object to move (default: the task's)"),
+    context: list[str] = typer.Option(None, help="text prompts of the context objects (default: the task's)"),
     max_s: float = typer.Option(30.0, help="stop after this many seconds"),
     video: Path = typer.Option(None, help="write what the cameras saw to this mp4"),
 ) -> None:
@@ -117,9 +118,14 @@ def run(
     from deploy.runner import Runner, load_frozen
     from pipeline.config import ParamsError, load_section
     from pipeline.formats import FormatError, Prompts, read_rig
+    from pipeline.tasks import TaskSpec, task_spec
 
     try:
         params = load_section("deploy")
+        spec = task_spec(task) if task else TaskSpec()
+        if manipulated is None and spec.prompts is None:
+            raise ValueError("name the object to move: --manipulated, or --task with tasks.<name>.prompts")
+        prompts = Prompts(manipulated, tuple(context or ())) if manipulated else spec.prompts.to_prompts()
         rig_info = read_rig(rig.parent if rig.name == "rig.json" else rig)
         policy = load_frozen(policy_dir)
     except (ParamsError, FormatError, FileNotFoundError, ValueError) as e:
@@ -139,8 +145,8 @@ def run(
         opened += list(cams.values())
         pads = {p: make_adapter("tactile", hw.tactile, params, pad=p) for p in rig_info.tactile_pads}
         opened += list(pads.values())
-        runner = Runner(policy, rig_info, Prompts(manipulated, tuple(context or ())), robot, gripper, cams, pads,
-                        params, record_video=video is not None)
+        runner = Runner(policy, rig_info, prompts, robot, gripper, cams, pads, params,
+                        record_video=video is not None, spec=spec)
         res = runner.run(max_s)
     except HardwareError as e:
         _fail(str(e))

@@ -96,6 +96,22 @@ class ScriptedPolicy:
         return actions_to_poses(T_now, actions, "relative")
 
 
+class TactileScripted(ScriptedPolicy):
+    """The same script, configured as a policy that takes tactile input (so it gets touch)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        from ocra_train.configuration import PolicyConfig
+
+        self.config = PolicyConfig(tactile="scratch", n_obs_steps=2, horizon=8, n_action_steps=4)
+
+
+def _force_model():
+    from pipeline.tactile.force_model import AnalyticForceModel
+
+    return AnalyticForceModel(0.002, 0.0, 0.0, 0.8)
+
+
 @pytest.fixture()
 def world():
     from sim.config import SimConfig
@@ -106,7 +122,7 @@ def world():
     w.close()
 
 
-def _runner(world, policy, calls, params=None, data_fps=10.0, force_model=None):
+def _runner(world, policy, calls, params=None, data_fps=10.0, force_model=None, spec=None):
     from deploy.config import DeployParams
     from deploy.interfaces import make_adapter
     from deploy.runner import Runner
@@ -119,7 +135,7 @@ def _runner(world, policy, calls, params=None, data_fps=10.0, force_model=None):
     cams = {c: Guard(make_adapter("camera", "sim", p, world=world, camera=c), "camera", calls) for c in rig.camera_names}
     pads = {k: Guard(make_adapter("tactile", "sim", p, world=world, pad=k), "tactile", calls) for k in rig.tactile_pads}
     return Runner(policy, rig, world.scene.prompts, robot, grip, cams, pads, p, SimClock(world), seed=0,
-                  data_fps=data_fps, force_model=force_model)
+                  data_fps=data_fps, force_model=force_model, spec=spec)
 
 
 def test_playback_speed_sets_the_actions_per_control_step(world):
@@ -128,7 +144,7 @@ def test_playback_speed_sets_the_actions_per_control_step(world):
     # (playback speed, demo fps, actions per 10 Hz control step)
     for speed, fps, stride in ((1.0, 20.0, 2), (0.5, 20.0, 1), (1.0, 40.0, 4), (0.5, 40.0, 2), (0.25, 20.0, 1)):
         p = DeployParams(horizon=HorizonParams(playback_speed=speed))
-        assert _runner(world, ScriptedPolicy(), set(), p, data_fps=fps).stride == stride, (speed, fps)
+        assert _runner(world, ScriptedPolicy(), set(), p, data_fps=fps).planner.stride == stride, (speed, fps)
     with pytest.raises(ValueError, match="playback_speed"):
         HorizonParams(playback_speed=0.0)
 
@@ -208,14 +224,15 @@ def test_one_low_grip_sample_mid_air_does_not_release(world):
 
 def test_a_support_under_the_object_releases_at_the_first_low_step(world):
     """Pads pressed by a support (shear far from the carried weight's) while the policy lets go:
-    release at once instead of waiting for confirm_steps, and no slip reflex on that shear."""
+    release at once instead of waiting for confirm_steps, and no slip reflex on that shear;
+    the task's release rule `policy_force` ignores the support and waits."""
     from deploy.config import ReleaseParams
-    from pipeline.tactile.force_model import AnalyticForceModel
+    from pipeline.tasks import TaskSpec
     from sim.config import SimConfig
     from sim.robot_env import RobotWorld
 
-    def trial(w, pressed: bool):
-        r = _runner(w, ScriptedPolicy(), set(), force_model=AnalyticForceModel(0.002, 0.0, 0.0, 0.8))
+    def trial(w, pressed: bool, rule: str = "set_down"):
+        r = _runner(w, TactileScripted(), set(), force_model=_force_model(), spec=TaskSpec(release=rule))
         measured = r.pad_forces
 
         def pad_forces(obs):
@@ -228,14 +245,18 @@ def test_a_support_under_the_object_releases_at_the_first_low_step(world):
         return r.run(max_s=6.0)
 
     plain = trial(world, False)
-    twin = RobotWorld("stack", 100_002, SimConfig(distractors=(2, 2)))
-    try:
-        pressed = trial(twin, True)
-    finally:
-        twin.close()
+    results = {}
+    for rule in ("set_down", "policy_force"):
+        twin = RobotWorld("stack", 100_002, SimConfig(distractors=(2, 2)))
+        try:
+            results[rule] = trial(twin, True, rule)
+        finally:
+            twin.close()
+    pressed = results["set_down"]
     assert plain.completed and pressed.completed
     assert "set down" in " ".join(pressed.events) and "set down" not in " ".join(plain.events)
     assert _release_step(pressed) < _release_step(plain)
+    assert _release_step(results["policy_force"]) == _release_step(plain)
     # the rule itself: weight-sized shear is carried, a pushed or unloaded one is supported
     rule = ReleaseParams()
     assert not rule.supported(1.0, None) and not rule.supported(1.1, 1.0) and not rule.supported(0.9, 1.0)
@@ -245,32 +266,89 @@ def test_a_support_under_the_object_releases_at_the_first_low_step(world):
         ReleaseParams(pushed_factor=1.0)
 
 
+def test_release_rule_hold_keeps_the_object_and_completes(world):
+    from pipeline.tasks import TaskSpec
+
+    res = _runner(world, ScriptedPolicy(), set(), spec=TaskSpec(release="hold")).run(max_s=6.0)
+    assert res.completed and res.stop_reason is None, res.stop_detail
+    assert not any("released" in e for e in res.events) and any("completed at step" in e for e in res.events)
+    _, pad_obj = world.pads.world_forces(world.data)
+    assert np.any(pad_obj == 0)  # the cup is still between the pads
+
+
+def test_the_task_grasp_spec_places_and_turns_the_grasp(world):
+    """offset_m moves the grasp point in the perceived object frame; yaw_deg turns the gripper."""
+    from pipeline.tasks import GraspSpec, TaskSpec
+
+    spec = TaskSpec(grasp=GraspSpec(offset_m=(0.0, 0.004, 0.01), yaw_deg=30.0, below_top_m=0.03))
+    runner = _runner(world, ScriptedPolicy(), set(), spec=spec)
+    runner.approach_and_grasp()
+    runner.planner.close()
+    pre = np.array([float(x) for x in runner.result.events[0].split("[")[1].split("]")[0].split(",")])
+    cup0 = world.log.cup_start[:3, 3]
+    assert np.linalg.norm(pre[:2] - cup0[:2] - [0.0, 0.004]) < 0.01
+    tcp = runner.robot.get_state().T_base_tcp
+    yaw = np.degrees(np.arctan2(tcp[1, 0], tcp[0, 0]))
+    assert abs(yaw - 30.0) < 2.0, yaw
+
+
+def test_plan_grasp_follows_the_spec_on_a_perceived_cylinder():
+    from deploy.grasp import interpolate_pose, plan_grasp
+    from pipeline.tasks import GraspSpec
+
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-2.2, -0.9, 400)  # the side a camera sees
+    z = rng.uniform(0.0, 0.1, 400)
+    pts = np.c_[0.1 + 0.03 * np.cos(a), -0.05 + 0.03 * np.sin(a), z]
+    plan = plan_grasp(pts, GraspSpec())
+    assert np.allclose(plan.T_world_grasp[:2, 3], [0.1, -0.05], atol=2e-3)  # the axis, not the centroid
+    assert plan.T_world_grasp[2, 3] == pytest.approx(np.percentile(z, 98) - 0.035)
+    assert np.allclose(plan.T_world_pregrasp[:3, 3] - plan.T_world_grasp[:3, 3], [0, 0, 0.10])
+    assert np.allclose(plan.T_world_grasp[:3, :3], np.eye(3))
+    assert np.allclose(plan.T_world_object[:3, 3], pts.mean(0))
+    low = plan_grasp(pts, GraspSpec(below_top_m=0.2, offset_m=(0.01, 0.0, 0.0), yaw_deg=90.0, pregrasp_m=0.05))
+    assert low.T_world_grasp[2, 3] == pytest.approx(0.03)  # min_height_m
+    assert low.T_world_grasp[0, 3] == pytest.approx(plan.T_world_grasp[0, 3] + 0.01)
+    assert np.allclose(low.T_world_grasp[:3, :3], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-12)
+    half = interpolate_pose(plan.T_world_grasp, low.T_world_grasp, 0.5)
+    assert np.degrees(np.arctan2(half[1, 0], half[0, 0])) == pytest.approx(45.0)
+
+
 def test_tactile_policy_without_a_force_model_fails_at_start(world):
-    class Tactile(ScriptedPolicy):
-        def __init__(self):
-            super().__init__()
-            from ocra_train.configuration import PolicyConfig
-
-            self.config = PolicyConfig(tactile="scratch", n_obs_steps=2, horizon=8, n_action_steps=4)
-
     with pytest.raises(ValueError, match="force model"):
-        _runner(world, Tactile(), set())
+        _runner(world, TactileScripted(), set())
 
 
 def test_tactile_force_fields_feed_the_grip_loop(world):
-    from pipeline.tactile.force_model import AnalyticForceModel
-
     calls: set = set()
-    runner = _runner(world, ScriptedPolicy(), calls)
-    runner.__init__(runner.policy, runner.rig, world.scene.prompts, runner.robot, runner.gripper, runner.cameras,
-                    runner.tactile, runner.p, runner.clock, force_model=AnalyticForceModel(0.002, 0.0, 0.0, 0.8),
-                    data_fps=10.0)
+    runner = _runner(world, TactileScripted(), calls, force_model=_force_model())
     seen = []
     step = runner.control_step
     runner.control_step = lambda obs: (seen.append(runner.pad_forces(obs)[0]), step(obs))[1]
     res = runner.run(max_s=3.0)
     assert res.grip_feedback == "tactile" and "tactile.read" in calls
     assert seen and np.min(np.stack(seen)[:2]) > 0  # the loaded pads' fields carry normal force
+    assert runner.policy.windows[-1]["observation.tactile"][:2] == (2, 2)  # both pads in the window
+
+
+def test_a_policy_without_tactile_input_gets_no_touch_at_all(world):
+    """The w/o-tactile ablations: pads and a force model handed in, yet the pads are never read,
+    and the grip loop runs on the gripper's own force reading with no shear (no slip reflex,
+    no support check)."""
+    calls: set = set()
+    runner = _runner(world, ScriptedPolicy(), calls, force_model=_force_model())
+    fed, gripper_force = [], []
+    grip_step, control_step = runner.grip.step, runner.control_step
+    runner.grip.step = lambda r, normal, shear=0.0, dt=None: (fed.append((normal, shear)), grip_step(r, normal, shear))[1]
+    runner.control_step = lambda obs: (gripper_force.append(obs["gripper"].force_n), control_step(obs))[1]
+    res = runner.run(max_s=6.0)
+    assert res.completed and res.grip_feedback == "gripper_force" and runner.online_tactile is None
+    assert not [c for c in calls if c.startswith("tactile.")], calls
+    assert len(fed) >= len(gripper_force) - 1 > 5
+    for (normal, shear), f in zip(fed, gripper_force):  # the controller's feedback is the gripper's reading
+        assert np.all(normal == f) and np.all(np.asarray(shear) == 0)
+    assert max(gripper_force) > 1.0  # it held the cup on that reading
+    assert runner.release_rule.touch is False and runner.release_rule.carried_shear is None
 
 
 # ----------------------------------------------------------------------------- a good policy succeeds
@@ -359,18 +437,19 @@ def test_replan_lead_skips_the_steps_the_prediction_ran_through(world):
     for lead, first_force in ((1, 2.0), (2, 3.0)):
         p = DeployParams(horizon=HorizonParams(replan_lead_steps=lead))
         r = _runner(world, _NumberedChunks(), set(), p)
-        assert r.replan_lead == lead and r.stride == 1
+        planner = r.planner
+        assert planner.replan_lead == lead and planner.stride == 1
         r.o2g.record_grasp(np.eye(4), np.eye(4))
         r.push(r.observe())
-        r.result.steps = 5
-        r._start_replan()  # observed at step 5 ...
-        r.result.steps = 5 + lead
-        r.plan.clear()
-        r._next_plan()  # ... used `lead` steps later: those actions are behind the robot already
-        assert [t.grip_force_n for t in r.plan] == list(np.arange(first_force, 5.0)), lead
-        r._pool.shutdown()
+        planner.step = 5
+        planner._start_replan()  # observed at step 5 ...
+        planner.step = 5 + lead
+        planner.plan.clear()
+        planner._next_plan()  # ... used `lead` steps later: those actions are behind the robot already
+        assert [t.grip_force_n for t in planner.plan] == list(np.arange(first_force, 5.0)), lead
+        planner.close()
     # a chunk keeps at least one action: 4 actions at 2 per step leave room for a lead of 1
     p = DeployParams(horizon=HorizonParams(replan_lead_steps=3, playback_speed=1.0))
-    assert _runner(world, _NumberedChunks(), set(), p, data_fps=20.0).replan_lead == 1
+    assert _runner(world, _NumberedChunks(), set(), p, data_fps=20.0).planner.replan_lead == 1
     with pytest.raises(ValueError, match="replan_lead_steps"):
         HorizonParams(replan_lead_steps=0)
