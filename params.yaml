@@ -325,8 +325,11 @@ deploy:
       height: 480
       fps: 30
 evaluate:
-  trials: 10
-  seed_offset: 100000
+  # the protocol (docs/evaluate.md): val is for choosing params (every default so far was chosen
+  # on its seeds 100000-100009); test is for the reported tables only
+  trials: 20
+  split: test
+  seed_offset: {val: 100000, test: 200000}
   variants: [ours]
   camera_override: null
   max_trial_s: 30.0

@@ -23,7 +23,9 @@ Every field has a default, so empty sections are valid::
         realsense: {serials: {cam0: "123456789012", cam1: "210987654321"}}
 
     evaluate:
-      trials: 10
+      trials: 20
+      split: test                             # val: for choosing params; test: the reported tables
+      seed_offset: {val: 100000, test: 200000}
       variants: [ours, dp_rgb, dp_wo_oc]
       camera_override: {camera: cam1, pos: [0.3, -0.5, 0.45], lookat: [0.0, 0.03, 0.0], fovy_deg: 50}
 
@@ -34,6 +36,7 @@ not the rig frame. See docs/deploy.md.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -293,13 +296,22 @@ class CameraOverride:
             raise ValueError(f"camera_override.fovy_deg: expected 5..150, got {self.fovy_deg}")
 
 
+SPLITS = ("val", "test")
+
+
 @section("evaluate")
 @dataclass(frozen=True)
 class EvaluateParams:
-    trials: int = 10
-    # Trial seeds are task seed + seed_offset + i; demonstrations use task seed + episode
-    # index, so any offset above the number of demonstrations keeps them disjoint.
-    seed_offset: int = 100_000
+    """The evaluation protocol (docs/evaluate.md): ``trials`` closed-loop trials per variant on
+    one seed split. ``val`` (seeds task seed + 100000 + i) is where params and defaults are
+    chosen; every default so far was chosen on its first ten seeds. ``test`` (task seed +
+    200000 + i) is for the reported tables only. Both are disjoint from each other and from
+    every simulated task's demonstration seeds (``trial_seeds`` refuses an overlap)."""
+
+    trials: int = 20
+    split: Literal["val", "test"] = "test"
+    # the first trial seed of each split, added to the task's seed
+    seed_offset: dict[str, int] = field(default_factory=lambda: {"val": 100_000, "test": 200_000})
     variants: list[str] = field(default_factory=lambda: ["ours"])
     camera_override: CameraOverride | None = None
     max_trial_s: float = 30.0
@@ -313,18 +325,52 @@ class EvaluateParams:
             raise ValueError(f"workers: must be >= 1 or null, got {self.workers}")
         if self.trials < 1:
             raise ValueError(f"trials: must be >= 1, got {self.trials}")
-        if self.seed_offset < 1:
-            raise ValueError(f"seed_offset: must be >= 1, got {self.seed_offset}")
+        if self.split not in SPLITS:
+            raise ValueError(f"split: expected one of {', '.join(SPLITS)}, got {self.split!r}")
+        if sorted(self.seed_offset) != sorted(SPLITS):
+            raise ValueError(f"seed_offset: expected one offset per split ({', '.join(SPLITS)}), "
+                             f"got {sorted(self.seed_offset)}")
+        if min(self.seed_offset.values()) < 1:
+            raise ValueError(f"seed_offset: offsets must be >= 1, got {self.seed_offset}")
         if not self.variants:
             raise ValueError("variants: name at least one policy variant")
         if self.max_trial_s <= 0:
             raise ValueError(f"max_trial_s: must be > 0, got {self.max_trial_s}")
 
-    def trial_seeds(self, task_seed: int, n_demonstrations: int) -> list[int]:
-        """Seeds of the evaluation trials; raises if any collides with a demonstration's seed."""
-        if self.seed_offset < n_demonstrations:
+    def split_seeds(self, task_seed: int, split: str | None = None) -> range:
+        split = split or self.split
+        if split not in SPLITS:
+            raise ValueError(f"evaluate split must be one of {', '.join(SPLITS)}, got {split!r}")
+        first = task_seed + self.seed_offset[split]
+        return range(first, first + self.trials)
+
+    def trial_seeds(self, task_seed: int, demonstrations: Mapping[str, range] | int,
+                    split: str | None = None) -> list[int]:
+        """Seeds of the evaluation trials of ``split`` (default ``self.split``). Raises if they
+        meet the other split's or any demonstration's: ``demonstrations`` maps each simulated
+        task to its demonstration seeds (an int: this task's number of demonstrations)."""
+        if isinstance(demonstrations, int):
+            demonstrations = {"this task": range(task_seed, task_seed + demonstrations)}
+        split = split or self.split
+        seeds = self.split_seeds(task_seed, split)
+        other = next(s for s in SPLITS if s != split)
+        if _overlap(seeds, self.split_seeds(task_seed, other)):
             raise ValueError(
-                f"evaluate.seed_offset={self.seed_offset} overlaps the {n_demonstrations} demonstration "
-                f"seeds {task_seed}..{task_seed + n_demonstrations - 1}: raise it above {n_demonstrations}"
-            )
-        return [task_seed + self.seed_offset + i for i in range(self.trials)]
+                f"evaluate.seed_offset: the {split} seeds {_span(seeds)} overlap the {other} seeds "
+                f"{_span(self.split_seeds(task_seed, other))} at {self.trials} trials: keep "
+                f"seed_offset.val and seed_offset.test more than evaluate.trials apart")
+        for task, demos in demonstrations.items():
+            if _overlap(seeds, demos):
+                raise ValueError(
+                    f"evaluate.seed_offset.{split}={self.seed_offset[split]}: the {split} seeds "
+                    f"{_span(seeds)} overlap the demonstration seeds {_span(demos)} of {task}: move "
+                    "the offset (or the task's seed) so that the ranges are apart")
+        return list(seeds)
+
+
+def _overlap(a: range, b: range) -> bool:
+    return max(a.start, b.start) < min(a.stop, b.stop)
+
+
+def _span(r: range) -> str:
+    return f"{r.start}..{r.stop - 1}"

@@ -1,18 +1,28 @@
 """DVC stage `evaluate` (foreach task): closed-loop trials of each frozen policy on the simulated robot.
 
-    python -m stages.evaluate --task stack [--variant ours] [--trials 2]
+    python -m stages.evaluate --task stack                          # the reported run (evaluate.split: test)
+    python -m stages.evaluate --task stack --split val --trials 10  # for choosing params
 
-Per variant (``evaluate.variants``; left at its default ``[ours]`` it follows
-``train.variants`` for the task), ``evaluate.trials`` trials from randomised initial states
-whose seeds are disjoint from the demonstrations' (``EvaluateParams.trial_seeds``). Each trial
-builds sim.robot_env.RobotWorld (``evaluate.camera_override`` replaces one camera), hands only
-its adapters and rig to deploy.runner.Runner with the frozen export
-(models/<task>/frozen/<variant>/), and classifies the end with sim.robot_env.truth_success.
-Trials run in parallel, one single-threaded process per core (``evaluate.workers``).
+The protocol (docs/evaluate.md): per variant (``evaluate.variants``; left at its default
+``[ours]`` it follows ``train.variants`` for the task), ``evaluate.trials`` trials on the seeds
+of one split: ``val`` (task seed + seed_offset.val + i) for choosing params, ``test`` (task
+seed + seed_offset.test + i) for the reported tables; both disjoint from each other and from
+every simulated task's demonstrations (``EvaluateParams.trial_seeds``). Each trial builds
+sim.robot_env.RobotWorld (``evaluate.camera_override`` replaces one camera), hands only its
+adapters and rig to deploy.runner.Runner with the frozen export (models/<task>/frozen/<variant>/)
+and the task's spec (grasp, release rule), and classifies the end with
+sim.robot_env.truth_success. A variant whose policy takes no tactile input runs without the
+tactile force model (the runner gives it no touch). Trials run in parallel, one
+single-threaded process per core (``evaluate.workers``).
 
-Writes metrics/evaluate/<task>.json {variant: {success, process_failure, outcome_failure,
-trials}} (fractions), reports/evaluate/<task>/<variant>/trial_XX.mp4 (both cameras side by
-side) + trials.json (reason per trial), and reports/evaluate/<task>.md (the table).
+Writes metrics/evaluate/<task>.json {variant: {success, process_failure, outcome_failure
+(fractions), trials, split, ci95: {success: [lo, hi], ...} (95 % Wilson intervals)}},
+reports/evaluate/<task>/<variant>/trial_XX.mp4 (both cameras side by side) + trials.json
+(reason per trial), and reports/evaluate/<task>.md (the table with intervals, the split, the
+trial count and every failure's reason). A ``--split`` other than ``evaluate.split`` writes to
+metrics/evaluate_<split>/ and reports/evaluate_<split>/ instead, so choosing params never
+overwrites the reported tables. A recorded task (``tasks.<task>.source`` is a folder) has no
+simulated world: its metrics file says {"skipped": "<why>"}.
 """
 
 from __future__ import annotations
@@ -27,10 +37,12 @@ from pathlib import Path
 import numpy as np
 import typer
 
+from deploy.config import SPLITS
 from ocra_train.config import VARIANT_TITLES
 from pipeline import store
 from pipeline.config import ParamsError, load_section
-from pipeline.tasks import metrics_path, task_spec
+from pipeline.stats import wilson_interval
+from pipeline.tasks import TaskSpec, load_tasks, metrics_path, task_spec
 
 STAGE = "evaluate"
 OUTCOMES = ("success", "process_failure", "outcome_failure")
@@ -41,8 +53,13 @@ def frozen_dir(task: str) -> Path:
     return Path("models") / task / "frozen"
 
 
-def reports_dir(task: str) -> Path:
-    return Path("reports") / STAGE / task
+def reports_dir(task: str, folder: str = STAGE) -> Path:
+    return Path("reports") / folder / task
+
+
+def output_folder(split: str, params) -> str:
+    """`evaluate` for the split params.yaml names (what DVC tracks), `evaluate_<split>` otherwise."""
+    return STAGE if split == params.split else f"{STAGE}_{split}"
 
 
 def variants_for(task: str, params) -> list[str]:
@@ -52,6 +69,26 @@ def variants_for(task: str, params) -> list[str]:
         return list(load_section("train").variants_for(task))
     except (ParamsError, AttributeError):
         return ["ours"]
+
+
+def demonstration_seeds(tasks: dict[str, TaskSpec]) -> dict[str, range]:
+    """Each simulated task's demonstration seeds (task seed + episode index)."""
+    return {f"tasks.{name}": range(t.seed, t.seed + t.episodes) for name, t in tasks.items() if t.simulated}
+
+
+def trial_seeds(task: str, params, split: str | None = None) -> list[int]:
+    """The seeds of `task`'s trials on `split`, checked against every task's demonstrations."""
+    tasks = load_tasks()
+    if task not in tasks:
+        raise ParamsError(f"params.yaml: tasks.{task} is not defined; defined: {', '.join(tasks)}")
+    return params.trial_seeds(tasks[task].seed, demonstration_seeds(tasks), split)
+
+
+def skip_reason(task: str, spec: TaskSpec) -> str | None:
+    if spec.simulated:
+        return None
+    return (f"tasks.{task}.source is a folder of recordings ({spec.source}), not sim: closed-loop "
+            f"evaluation needs a simulated world; run the policy on the robot (`ocra deploy run --task {task}`)")
 
 
 def _force_model_or_none():
@@ -120,25 +157,42 @@ def _p50(x) -> float | None:
     return float(np.percentile(x, 50)) if len(x) else None
 
 
-def summarize(trials: list[dict]) -> dict:
+def summarize(trials: list[dict], split: str) -> dict:
+    """Rates (fractions), the trial count, the split and each rate's 95 % Wilson interval."""
     n = len(trials)
-    out = {k: sum(t["outcome"] == k for t in trials) / n for k in OUTCOMES}
-    out["trials"] = n
+    counts = {k: sum(t["outcome"] == k for t in trials) for k in OUTCOMES}
+    out: dict = {k: counts[k] / n for k in OUTCOMES}
+    out["trials"], out["split"] = n, split
+    out["ci95"] = {k: [round(x, 4) for x in wilson_interval(counts[k], n)] for k in OUTCOMES}
     return out
 
 
+def _rate(m: dict, key: str) -> str:
+    lo, hi = m["ci95"][key]
+    return f"{m[key]:.0%} ({lo:.0%}-{hi:.0%})"
+
+
 def table_markdown(task: str, metrics: dict, trials: dict) -> str:
-    lines = [f"# Closed-loop evaluation: {task}", "", "| Method | Success | Proc. Fail. | Out. Fail. | Trials |",
-             "|---|---|---|---|---|"]
+    first = next(iter(trials.values()), [])
+    seeds = f"seeds {first[0]['seed']}-{first[-1]['seed']}" if first else "no trials"
+    split = next(iter(metrics.values()))["split"] if metrics else "?"
+    lines = [f"# Closed-loop evaluation: {task}", "",
+             f"Split: **{split}** ({seeds}), {len(first)} trials per variant. Each rate with its 95 % "
+             "Wilson interval.", "",
+             "| Method | Success | Proc. Fail. | Out. Fail. | Trials |", "|---|---|---|---|---|"]
     for v, m in metrics.items():
-        lines.append(f"| {VARIANT_TITLES.get(v, v)} | {m['success']:.0%} | {m['process_failure']:.0%} | "
-                     f"{m['outcome_failure']:.0%} | {m['trials']} |")
+        lines.append(f"| {VARIANT_TITLES.get(v, v)} | {_rate(m, 'success')} | {_rate(m, 'process_failure')} | "
+                     f"{_rate(m, 'outcome_failure')} | {m['trials']} |")
     lines += ["", "Failures:", ""]
     for v, ts in trials.items():
         for i, t in enumerate(ts):
             if t["outcome"] != "success":
                 lines.append(f"- {v} trial {i:02d} (seed {t['seed']}): {t['outcome']}: {t['reason']}")
     return "\n".join(lines) + "\n"
+
+
+def skipped_markdown(task: str, why: str) -> str:
+    return f"# Closed-loop evaluation: {task}\n\nSkipped: {why}.\n"
 
 
 @dataclass(frozen=True)
@@ -152,6 +206,7 @@ class TrialJob:
     deploy_params: object
     sim_cfg: object
     video_path: Path | None
+    spec: TaskSpec
 
 
 _LOADED: dict = {}  # per process: frozen policies and the force model, loaded once
@@ -165,51 +220,73 @@ def _cached(key, load):
 
 def run_trial_job(job: TrialJob) -> dict:
     """One trial in a worker process (module-level so the process pool can pickle it)."""
-    from deploy.runner import load_frozen
+    from deploy.runner import load_frozen, takes_touch
 
     policy = _cached(("policy", str(job.model_dir)), lambda: load_frozen(job.model_dir))
-    force_model = _cached("force_model", _force_model_or_none)
-    t = run_trial(job.task, policy, job.seed, job.params, job.deploy_params, job.sim_cfg, force_model, job.video_path)
+    # a policy without tactile input gets no touch: no force model to load for it
+    force_model = _cached("force_model", _force_model_or_none) if takes_touch(policy) else None
+    t = run_trial(job.task, policy, job.seed, job.params, job.deploy_params, job.sim_cfg, force_model,
+                  job.video_path, job.spec)
     print(f"{job.task}/{job.variant} trial {job.index:02d} (seed {job.seed}): {t['outcome']} - {t['reason']} "
           f"[{t['steps']} steps, {t['wall_s']:.0f} s]", file=sys.stderr)
     return t
 
 
 def run(task: str, params=None, variants: list[str] | None = None, models: Path | None = None,
-        metrics_file: Path | None = None, reports: Path | None = None, sim_cfg=None, deploy_params=None) -> dict:
-    """Every trial of every variant (in parallel: `evaluate.workers`), then metrics, trials.json
-    and the table. Trials are independent and seeded, so the results don't depend on scheduling."""
-    from pipeline.executor import run_map
-    from sim.config import load_sim_config
-
+        metrics_file: Path | None = None, reports: Path | None = None, sim_cfg=None, deploy_params=None,
+        split: str | None = None) -> dict:
+    """Every trial of every variant on `split` (default evaluate.split; in parallel:
+    `evaluate.workers`), then metrics, trials.json and the table. Trials are independent and
+    seeded, so the results don't depend on scheduling. A recorded task is skipped, saying why."""
     params = params or load_section(STAGE)
+    split = split or params.split
+    folder = output_folder(split, params)
+    reports = Path(reports or reports_dir(task, folder))
+    metrics_file = Path(metrics_file or metrics_path(folder, task))
     spec = task_spec(task)
-    seeds = params.trial_seeds(spec.seed, spec.episodes)
+    why = skip_reason(task, spec)
+    if why is not None:
+        return _write_skipped(task, why, metrics_file, reports)
+    seeds = trial_seeds(task, params, split)
     names = variants or variants_for(task, params)
     models = Path(models or frozen_dir(task))
-    reports = Path(reports or reports_dir(task))
-    metrics_file = Path(metrics_file or metrics_path(STAGE, task))
-    sim_cfg = sim_cfg or load_sim_config()
-    deploy_params = deploy_params or load_section("deploy")
     for name in names:  # fail before any trial if an export is missing
         if not (models / name).is_dir():
             raise FileNotFoundError(f"{models / name}: no frozen policy for variant {name!r} (run the export stage)")
+    from pipeline.executor import run_map
+    from sim.config import load_sim_config
+
+    sim_cfg = sim_cfg or load_sim_config()
+    deploy_params = deploy_params or load_section("deploy")
     jobs = [TrialJob(task, name, i, seed, models / name, params, deploy_params, sim_cfg,
-                     reports / name / f"trial_{i:02d}.mp4" if params.video else None)
+                     reports / name / f"trial_{i:02d}.mp4" if params.video else None, spec)
             for name in names for i, seed in enumerate(seeds)]
-    results = run_map(run_trial_job, jobs, workers=params.workers, desc=f"evaluate {task}")
+    results = run_map(run_trial_job, jobs, workers=params.workers, desc=f"evaluate {task} ({split})")
     metrics, all_trials = {}, {}
     for name in names:
         trials = [t for job, t in zip(jobs, results) if job.variant == name]
-        metrics[name] = summarize(trials)
+        metrics[name] = summarize(trials, split)
         all_trials[name] = trials
         (reports / name).mkdir(parents=True, exist_ok=True)
         brief = [{k: v for k, v in t.items() if k not in SERIES} for t in trials]
         (reports / name / "trials.json").write_text(json.dumps(brief, indent=2, default=_json) + "\n")
     store.write_json_metrics(metrics_file, metrics)
-    reports.parent.mkdir(parents=True, exist_ok=True)
-    (reports.parent / f"{task}.md").write_text(table_markdown(task, metrics, all_trials))
+    _write_text(reports.parent / f"{task}.md", table_markdown(task, metrics, all_trials))
     return metrics
+
+
+def _write_skipped(task: str, why: str, metrics_file: Path, reports: Path) -> dict:
+    metrics = {"skipped": why}
+    store.write_json_metrics(metrics_file, metrics)
+    reports.mkdir(parents=True, exist_ok=True)  # the stage's output folder exists either way
+    _write_text(reports.parent / f"{task}.md", skipped_markdown(task, why))
+    return metrics
+
+
+def _write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with store.atomic_path(path) as tmp:
+        tmp.write_text(text)
 
 
 def _json(x):
@@ -222,19 +299,28 @@ def _json(x):
 
 def main(task: str = typer.Option(..., help="task name from params.yaml"),
          variant: list[str] = typer.Option(None, help="evaluate only these variants"),
-         trials: int = typer.Option(None, help="override evaluate.trials")) -> None:
+         trials: int = typer.Option(None, help="override evaluate.trials"),
+         split: str = typer.Option(None, help="val (for choosing params) or test; default evaluate.split. "
+                                              "Another split than evaluate.split writes to *evaluate_<split>/")) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
 
     torch.set_num_threads(1)  # the loop is sequential; extra threads only contend on 2 cores
     try:
         params = load_section(STAGE, overrides={"evaluate.trials": trials} if trials else None)
-        metrics = run(task, params, variant or None)
+        if split is not None and split not in SPLITS:
+            raise ValueError(f"--split: expected one of {', '.join(SPLITS)}, got {split!r}")
+        metrics = run(task, params, variant or None, split=split)
     except (ParamsError, FileNotFoundError, ValueError) as e:
         raise SystemExit(f"error: {e}") from None
+    if "skipped" in metrics:
+        print(f"{task}: skipped: {metrics['skipped']}", file=sys.stderr)
+        return
     for v, m in metrics.items():
-        print(f"{task}/{v}: success {m['success']:.0%}, process failure {m['process_failure']:.0%}, "
-              f"outcome failure {m['outcome_failure']:.0%} over {m['trials']} trials", file=sys.stderr)
+        lo, hi = m["ci95"]["success"]
+        print(f"{task}/{v} ({m['split']}): success {m['success']:.0%} (95 % CI {lo:.0%}-{hi:.0%}), process failure "
+              f"{m['process_failure']:.0%}, outcome failure {m['outcome_failure']:.0%} over {m['trials']} trials",
+              file=sys.stderr)
 
 
 if __name__ == "__main__":

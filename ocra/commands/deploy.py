@@ -33,21 +33,20 @@ def trial(
     """One simulated closed-loop trial of a frozen policy, scored like the evaluate stage."""
     import dataclasses
 
-    from deploy.runner import load_frozen
+    from deploy.runner import load_frozen, takes_touch
     from pipeline.config import ParamsError, load_section
-    from pipeline.tasks import task_spec
-    from stages.evaluate import _force_model_or_none, frozen_dir, run_trial
+    from stages.evaluate import _force_model_or_none, frozen_dir, run_trial, trial_seeds
 
     try:
         params = load_section("evaluate")
         if max_s is not None:
             params = dataclasses.replace(params, max_trial_s=max_s)
-        spec = task_spec(task)
-        seed = params.trial_seeds(spec.seed, spec.episodes)[0] if seed is None else seed
+        seed = trial_seeds(task, params)[0] if seed is None else seed
         policy = load_frozen(frozen_dir(task) / variant)
     except (ParamsError, FileNotFoundError, ValueError) as e:
         _fail(str(e))
-    t = run_trial(task, policy, seed, params, force_model=_force_model_or_none(), video_path=video)
+    force_model = _force_model_or_none() if takes_touch(policy) else None  # no touch: none needed
+    t = run_trial(task, policy, seed, params, force_model=force_model, video_path=video)
     table = Table(title=f"{task}/{variant}, seed {seed}")
     table.add_column("figure")
     table.add_column("value", justify="right")

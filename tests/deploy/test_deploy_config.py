@@ -23,7 +23,7 @@ def test_empty_sections_give_the_defaults(tmp_path):
     assert d.force.max_n <= d.force.ceiling_n
     assert d.hardware.robot == "sim" and d.hardware.jodell.slave_id == 9
     e = load_section("evaluate", p)
-    assert e.trials == 10 and e.camera_override is None and e.variants == ["ours"]
+    assert e.trials == 20 and e.split == "test" and e.camera_override is None and e.variants == ["ours"]
 
 
 def test_nested_values_and_overrides(tmp_path):
@@ -62,9 +62,12 @@ def test_invalid_values_are_named(tmp_path, text, needle):
 
 
 def test_trial_seeds_are_disjoint_from_demonstrations(tmp_path):
-    e = load_section("evaluate", write(tmp_path, "evaluate: {trials: 3, seed_offset: 500}\n"))
-    seeds = e.trial_seeds(task_seed=1000, n_demonstrations=12)
-    assert seeds == [1500, 1501, 1502]
+    e = load_section("evaluate", write(tmp_path, "evaluate: {trials: 3, seed_offset: {val: 500, test: 900}}\n"))
+    seeds = e.trial_seeds(task_seed=1000, demonstrations=12)
+    assert e.split == "test" and seeds == [1900, 1901, 1902]
+    assert e.trial_seeds(task_seed=1000, demonstrations=12, split="val") == [1500, 1501, 1502]
     assert not set(seeds) & set(range(1000, 1012))
-    with pytest.raises(ValueError, match="overlaps"):
-        e.trial_seeds(task_seed=0, n_demonstrations=600)
+    with pytest.raises(ValueError, match="overlap the demonstration seeds"):
+        e.trial_seeds(task_seed=0, demonstrations=600, split="val")
+
+

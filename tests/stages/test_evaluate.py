@@ -25,21 +25,68 @@ def test_evaluate_writes_metrics_videos_and_table(tmp_path, monkeypatch):
     metrics = run("stack", params, ["ours"], models=tmp_path / "models", metrics_file=tmp_path / "m" / "stack.json",
                   reports=reports, sim_cfg=SimConfig(distractors=(2, 2)))
     m = json.loads((tmp_path / "m" / "stack.json").read_text())
-    assert m == metrics and set(m["ours"]) == set(OUTCOMES) | {"trials"}
+    assert m == metrics and set(m["ours"]) == set(OUTCOMES) | {"trials", "split", "ci95"}
     assert m["ours"]["trials"] == 1 and sum(m["ours"][k] for k in OUTCOMES) == pytest.approx(1.0)
+    assert m["ours"]["split"] == "test" and set(m["ours"]["ci95"]) == set(OUTCOMES)
+    for k in OUTCOMES:  # one trial: the rate that happened spans [0.21, 1], the others [0, 0.79]
+        lo, hi = m["ours"]["ci95"][k]
+        assert (lo, hi) == ((0.2065, 1.0) if m["ours"][k] == 1.0 else (0.0, 0.7935)), (k, lo, hi)
     video = reports / "ours" / "trial_00.mp4"
     assert video.is_file() and probe_frame_count(video) > 15
     trials = json.loads((reports / "ours" / "trials.json").read_text())
-    assert trials[0]["reason"] and trials[0]["seed"] >= params.seed_offset  # disjoint from the demos
+    assert trials[0]["reason"] and trials[0]["seed"] == params.seed_offset["test"]  # Stack's seed is 0
     table = (tmp_path / "reports" / "stack.md").read_text()
     assert "| Method | Success | Proc. Fail. | Out. Fail. |" in table and "| Ours |" in table
+    assert "Split: **test** (seeds 200000-200000), 1 trials per variant" in table
+    assert "(21%-100%)" in table or "(0%-79%)" in table
 
 
 def test_trial_seeds_never_overlap_demonstrations():
     from deploy.config import EvaluateParams
 
-    with pytest.raises(ValueError, match="overlaps"):
-        EvaluateParams(seed_offset=5).trial_seeds(0, 12)
+    with pytest.raises(ValueError, match="overlap the demonstration seeds 0..11 of stack"):
+        EvaluateParams(seed_offset={"val": 5, "test": 200_000}).trial_seeds(0, {"stack": range(0, 12)}, "val")
+
+
+def test_the_splits_are_disjoint_from_each_other_and_from_every_tasks_demonstrations(monkeypatch):
+    monkeypatch.chdir(ROOT)
+    from deploy.config import EvaluateParams
+    from pipeline.tasks import load_tasks
+    from stages.evaluate import demonstration_seeds, output_folder, trial_seeds
+
+    p = EvaluateParams()
+    assert p.split == "test" and p.trials == 20
+    val, test = trial_seeds("stack", p, "val"), trial_seeds("stack", p)
+    assert val == list(range(100_000, 100_020))  # the seeds every default so far was chosen on
+    assert test == list(range(200_000, 200_020)) and not set(val) & set(test)
+    demos = set().union(*demonstration_seeds(load_tasks()).values())
+    for task in load_tasks():
+        assert not (set(trial_seeds(task, p, "val")) | set(trial_seeds(task, p, "test"))) & demos
+    with pytest.raises(ValueError, match="the test seeds 100010..100029 overlap the val seeds 100000..100019"):
+        EvaluateParams(seed_offset={"val": 100_000, "test": 100_010}).trial_seeds(0, {})
+    # another task's demonstrations count too
+    with pytest.raises(ValueError, match="of tasks.other"):
+        p.trial_seeds(0, {"tasks.stack": range(0, 12), "tasks.other": range(200_010, 200_030)})
+    with pytest.raises(ValueError, match="split"):
+        EvaluateParams(split="train")
+    with pytest.raises(ValueError, match="one offset per split"):
+        EvaluateParams(seed_offset={"val": 1})
+    assert output_folder("test", p) == "evaluate" and output_folder("val", p) == "evaluate_val"
+
+
+def test_a_recorded_task_is_reported_as_skipped(tmp_path, monkeypatch):
+    from stages.evaluate import run
+
+    rec = tmp_path / "recordings" / "my_pour"
+    (rec / "episodes").mkdir(parents=True)
+    (tmp_path / "params.yaml").write_text(f"tasks:\n  my_pour: {{source: {rec}}}\n")
+    monkeypatch.chdir(tmp_path)
+    metrics = run("my_pour")
+    saved = json.loads((tmp_path / "metrics" / "evaluate" / "my_pour.json").read_text())
+    assert saved == metrics and set(saved) == {"skipped"}
+    assert "recordings" in saved["skipped"] and "simulated world" in saved["skipped"]
+    assert (tmp_path / "reports" / "evaluate" / "my_pour").is_dir()  # the stage's output folder
+    assert "Skipped:" in (tmp_path / "reports" / "evaluate" / "my_pour.md").read_text()
 
 
 def test_parallel_trials_give_the_same_results_as_sequential_ones(tmp_path, monkeypatch):
