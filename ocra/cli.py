@@ -32,6 +32,7 @@ def _register_optional() -> None:
         ("ocra.commands.sim", "sim"),
         ("ocra.commands.perceive", None),
         ("ocra.commands.calibrate", None),
+        ("ocra.commands.record", None),
         ("ocra.commands.show", "show"),
         ("ocra.commands.tactile", "tactile"),
         ("ocra.commands.train", "train"),

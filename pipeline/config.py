@@ -35,6 +35,7 @@ SECTION_MODULES: list[str] = [
     "ocra_train.config",
     "deploy.config",
     "pipeline.calibration.config",
+    "pipeline.recording.config",
 ]
 
 _SECTIONS: dict[str, type] = {}

@@ -5,6 +5,7 @@
     <root>/<task>/episodes/<id>/<camera>.mp4  synchronized RGB, one file per camera in rig.json
     <root>/<task>/episodes/<id>/depth.zarr    optional sensor depth, uint16 mm, (camera, T, H, W)
     <root>/<task>/episodes/<id>/tactile.zarr  optional tactile frames, uint8, (pad, T, H, W)
+    <root>/<task>/episodes/<id>/timestamps.json  optional: per stream, the time of every frame
     <root>/<task>/episodes/<id>/truth/        simulator only: truth.zarr (see docs/formats.md)
 
 Readers here are strict: a malformed file raises `FormatError` naming the file and field, so
@@ -29,6 +30,8 @@ EPISODE_SCHEMA = "ocra.episode/1"
 TRUTH_SCHEMA = "ocra.truth/1"
 SENSOR_DEPTH_FILE = "depth.zarr"
 TACTILE_FILE = "tactile.zarr"
+TIMESTAMPS_FILE = "timestamps.json"  # optional: each stream's own time of every frame
+TIMESTAMPS_SCHEMA = "ocra.timestamps/1"
 TRUTH_DIR = "truth"
 TRUTH_FILE = "truth.zarr"
 PAD_NAMES = ("left", "right")

@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.formats import (
+    TIMESTAMPS_FILE,
+    TIMESTAMPS_SCHEMA,
     TRUTH_SCHEMA,
     Episode,
     FormatError,
@@ -115,8 +117,35 @@ def validate_episode(ep: Episode, rig: Rig | None, report: Report) -> None:
         else:
             p0 = rig.tactile_pads[pads[0]]
             _check_array(ep.tactile_path, "frames", np.uint8, (len(pads), meta.n_frames, p0.height, p0.width), report)
+    if (ep.dir / TIMESTAMPS_FILE).exists():
+        _check_timestamps(ep.dir / TIMESTAMPS_FILE, list(rig.cameras) + list(rig.tactile_pads), meta.n_frames, report)
     if ep.has_truth:
         _check_truth(ep, meta.n_frames, len(cams), report)
+
+
+def _check_timestamps(path: Path, streams: list[str], n_frames: int, report: Report) -> None:
+    """timestamps.json (optional, recorded episodes): a non-decreasing series per stream."""
+    import json
+
+    try:
+        data = json.loads(path.read_text())
+        series = data["streams"]
+        if data.get("schema") != TIMESTAMPS_SCHEMA or not isinstance(series, dict):
+            raise ValueError(f"expected schema {TIMESTAMPS_SCHEMA!r} with a 'streams' mapping")
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        report.problems.append(f"{path}: not a timestamps file ({type(e).__name__}: {e})")
+        return
+    for name, ts in series.items():
+        if name not in streams:
+            report.problems.append(f"{path}: stream '{name}' is neither a camera nor a pad of rig.json")
+            continue
+        t = np.asarray(ts, dtype=float) if isinstance(ts, list) else np.zeros(0)
+        if len(t) != n_frames:
+            report.problems.append(f"{path}: streams.{name} has {len(t)} timestamps, meta.json n_frames={n_frames}")
+        elif not np.all(np.isfinite(t)):
+            report.problems.append(f"{path}: streams.{name}: non-finite timestamp at frame {int(np.argmin(np.isfinite(t)))}")
+        elif np.any(np.diff(t) < 0):
+            report.problems.append(f"{path}: streams.{name}: time goes backwards at frame {int(np.argmax(np.diff(t) < 0)) + 1}")
 
 
 def _image_shape(rig: Rig) -> tuple[int, int]:

@@ -43,11 +43,12 @@ def command(
 
     from pipeline.calibration.session import calibrate
     from pipeline.calibration.solve import CalibrationError
-    from pipeline.config import ParamsError, load_section
+    from pipeline.calibration.config import CalibrateParams
+    from pipeline.config import ParamsError, load_section, params_path
     from pipeline.formats import FormatError, read_rig, write_json_atomic, write_rig
 
     try:
-        params = load_section("calibrate")
+        params = load_section("calibrate") if params_path().is_file() else CalibrateParams()  # no params.yaml: defaults
     except ParamsError as e:
         _fail(str(e))
     if sim:
