@@ -13,12 +13,13 @@ TORCH_PIP_OPTS ?=
 export MUJOCO_GL ?= egl
 export PYTHONHASHSEED := 0
 
-.PHONY: demo test sysdeps install bench clean-data help
+.PHONY: demo test sysdeps install bench clean-data help lock
 
 help:
 	@echo "make demo   run the default pipeline on simulated demonstrations (installs what is missing)"
 	@echo "make test   run the test suite (installs what is missing)"
 	@echo "make bench  run every benchmark and write bench/*.json"
+	@echo "make lock   rewrite requirements.lock from the installed environment"
 
 sysdeps:
 	@missing=""; for p in $(SYS_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -32,11 +33,12 @@ sysdeps:
 	  fi; \
 	fi
 
-$(STAMP): pyproject.toml
+# requirements.lock pins every package ocra[dev] pulls in (`make lock` regenerates it; docs/scale.md)
+$(STAMP): pyproject.toml requirements.lock
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q $(TORCH_PIP_OPTS) torch==2.13.0
-	$(BIN)/python -m pip install -q -e '.[dev]'
+	$(BIN)/python -m pip install -q -e '.[dev]' -c requirements.lock
 	@touch $(STAMP)
 
 install: sysdeps $(STAMP)
@@ -53,6 +55,9 @@ bench: install
 	@mkdir -p bench
 	@for b in $$($(BIN)/python -c "from ocra.commands.bench import BENCHES; print(' '.join(BENCHES))"); do \
 	  $(BIN)/ocra bench $$b --json bench/$$b.json || exit 1; done
+
+lock: install
+	$(BIN)/python .ci/lock.py
 
 clean-data:
 	rm -rf data metrics reports models
