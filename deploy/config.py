@@ -21,6 +21,8 @@ Every field has a default, so empty sections are valid::
         fairino: {ip: 192.168.58.2}
         jodell: {port: /dev/ttyUSB0, baudrate: 115200, slave_id: 9}
         realsense: {serials: {cam0: "123456789012", cam1: "210987654321"}}
+        tactile: camera                       # sim | camera (a camera looking at each pad's gel)
+        tactile_camera: {sources: {left: 2, right: 3}}   # UVC device index or video path per pad
 
     evaluate:
       trials: 20
@@ -247,16 +249,30 @@ class RealsenseParams:
 
 
 @dataclass(frozen=True)
+class TactileCameraParams:
+    """Pads that are cameras (deploy/hardware/tactile_camera.py): a UVC device index or a video
+    path per pad; ``warmup_frames`` of a live camera are discarded before the reference."""
+
+    sources: dict[str, int | str] = field(default_factory=dict)  # pad name -> device index or path
+    warmup_frames: int = 10
+
+    def __post_init__(self) -> None:
+        if self.warmup_frames < 0:
+            raise ValueError(f"warmup_frames: must be >= 0, got {self.warmup_frames}")
+
+
+@dataclass(frozen=True)
 class HardwareParams:
     """Which adapter drives each device (registry keys, deploy/interfaces.py) and their settings."""
 
     robot: str = "sim"  # sim | fairino
     gripper: str = "sim"  # sim | jodell
     camera: str = "sim"  # sim | realsense
-    tactile: str = "sim"
+    tactile: str = "sim"  # sim | camera
     fairino: FairinoParams = field(default_factory=FairinoParams)
     jodell: JodellParams = field(default_factory=JodellParams)
     realsense: RealsenseParams = field(default_factory=RealsenseParams)
+    tactile_camera: TactileCameraParams = field(default_factory=TactileCameraParams)
 
 
 @section("deploy")

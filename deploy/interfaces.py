@@ -100,7 +100,7 @@ _REGISTRY: dict[str, dict[str, AdapterFactory | str]] = {
     "robot": {"fairino": "deploy.hardware.fairino:FairinoRobot.from_params"},
     "gripper": {"jodell": "deploy.hardware.jodell:JodellGripper.from_params"},
     "camera": {"realsense": "deploy.hardware.realsense:RealSenseCamera.from_params"},
-    "tactile": {},
+    "tactile": {"camera": "deploy.hardware.tactile_camera:TactileCamera.from_params"},
 }
 # Simulated adapters are built by the simulated robot environment (sim/), which the evaluate
 # stage owns; a run asking for "sim" without it gets this hint rather than a bare KeyError.

@@ -1,5 +1,6 @@
 """Adapters for real hardware: FAIRINO arm (``fairino``), Jodell gripper over Modbus RTU
-(``jodell``), Intel RealSense cameras (``realsense``).
+(``jodell``), Intel RealSense cameras (``realsense``), tactile pads seen by a camera each
+(``camera``, deploy.hardware.tactile_camera).
 
 Each imports its SDK lazily, at construction, and fails then with what to install or which
 device, port or address to check. They are registered by name in deploy.interfaces.

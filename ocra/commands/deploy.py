@@ -60,9 +60,12 @@ def trial(
 
 
 def _adapter_contexts(kind: str, hardware) -> list[dict]:
-    """One build per camera for cameras (named by the RealSense serial map), else one."""
+    """One build per camera for cameras (named by the RealSense serial map), per pad for pad
+    cameras (named by deploy.hardware.tactile_camera.sources), else one."""
     if kind == "camera" and hardware.camera == "realsense":
         return [{"camera": c} for c in sorted(hardware.realsense.serials)] or [{"camera": "cam0"}]
+    if kind == "tactile" and hardware.tactile == "camera":
+        return [{"pad": p} for p in sorted(hardware.tactile_camera.sources)] or [{"pad": "left"}, {"pad": "right"}]
     return [{}]
 
 
@@ -86,7 +89,7 @@ def check() -> None:
             table.add_row(kind, name, "simulated: `ocra deploy trial` / the evaluate stage build it")
             continue
         for ctx in _adapter_contexts(kind, params.hardware):
-            label = f"{name} {ctx.get('camera', '')}".strip()
+            label = f"{name} {ctx.get('camera', ctx.get('pad', ''))}".strip()
             try:
                 make_adapter(kind, name, params, **ctx).close()
                 table.add_row(kind, label, "[green]ok[/green]")
