@@ -196,6 +196,7 @@ stages:
         - pipeline/registration/smooth.py
       params:
         - dataset
+        - tasks.${key}
       outs:
         - data/dataset/${key}.zarr
       metrics:

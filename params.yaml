@@ -7,9 +7,28 @@
 # and compare with `dvc metrics diff`.
 
 tasks:
-  # source: sim (simulated demonstrations) or a path to your own recordings in the raw format
-  stack: {source: sim, episodes: 12, seed: 0}
-  weight_sort: {source: sim, episodes: 24, seed: 1000}
+  # One entry per task (pipeline/tasks.py, docs/own-task.md). source: sim (simulated
+  # demonstrations from the world sim/tasks/<world>.py, default the task's name) or a path to
+  # your own recordings in the raw format. The rest is the robot-side definition deploy reads:
+  # the detector's prompts (a simulated task's must equal its world's), how the dataset labels
+  # rotation (registered | none), the grasp relative to the perceived object, the release rule
+  # (set_down | policy_force | hold).
+  stack:
+    source: sim
+    episodes: 12
+    seed: 0
+    prompts: {manipulated: red cup, context: [brown box]}
+    rotation: none   # the cup is carried upright: registering the symmetric cup only adds tilt
+    grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10, min_height_m: 0.03}
+    release: set_down
+  weight_sort:
+    source: sim
+    episodes: 24
+    seed: 1000
+    prompts: {manipulated: red cup, context: [white tray, black tray]}
+    rotation: none
+    grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10, min_height_m: 0.03}
+    release: set_down
 
 # Where each stage's per-episode work runs (docs/scale.md): local (a process pool, one worker per
 # core) or ray (one Ray task per episode; ray.address: auto for a running cluster, unset to
@@ -23,7 +42,7 @@ simulate:
   fps: 20
   width: 224
   height: 224
-  duration_s: {stack: 4.5, weight_sort: 5.0}
+  duration_s: {}   # per task (or one number); a task not named here: its world's DURATION_S
   physics_dt: 0.002
   fast_render: true
   distractors: [2, 3]
@@ -241,10 +260,9 @@ tactile_pretrain: {seed: 0, images: 24000, batch_size: 64, lr: 0.0015, warmup_fr
   mask_ratio: 0.75, image_size: 64, patch_size: 8, embed_dim: 192, depth: 12, num_heads: 3, decoder_dim: 128,
   decoder_depth: 2, norm_pix_loss: false, noise_std: 0.02, checkpoint_every: 50, probe_train: 4000, probe_test: 2000,
   threads: 2}
+# the labels' rotation mode is each task's (tasks.<task>.rotation)
 dataset: {action: relative, val_fraction: 0.2, split_seed: 0, image_size: 84, n_points: 512, n_scene_points: 512,
-  max_step_rotation_deg: 10.0, max_step_translation_m: 0.06, anchor_window: 9, smooth_steps: 5,
-  # none: the object keeps its orientation in the task's demos (labels are translation only)
-  rotation: {default: registered, stack: none, weight_sort: none}}
+  max_step_rotation_deg: 10.0, max_step_translation_m: 0.06, anchor_window: 9, smooth_steps: 5}
 policy:
   obs: object_cloud
   tactile: pretrained

@@ -2,8 +2,9 @@
 of adapters keyed by the params value (``deploy.hardware.robot: fairino`` and so on).
 
 The runner sees only what a real robot would: images, tactile frames, the robot's own joint
-and TCP state and the gripper's state. Simulator adapters implement the same Protocols (they
-live in sim/ and register themselves with :func:`register_adapter`; deploy never imports sim).
+and TCP state and the gripper's state. The simulator's adapters ('sim', deploy/hardware/sim.py)
+implement the same Protocols around a simulated world passed as ``world=`` (deploy never
+imports sim); :func:`register_adapter` adds others.
 
 Conventions: poses are 4x4 ``T_base_tcp`` in the robot base frame, metres; joint positions in
 radians; forces in newtons; gripper opening in metres (finger gap); timestamps in seconds on the
@@ -97,18 +98,15 @@ ADAPTER_KINDS = ("robot", "gripper", "camera", "tactile")
 # strings, imported only when chosen, so an SDK is needed only by the run that uses it.
 AdapterFactory = Callable[..., Any]
 _REGISTRY: dict[str, dict[str, AdapterFactory | str]] = {
-    "robot": {"fairino": "deploy.hardware.fairino:FairinoRobot.from_params"},
-    "gripper": {"jodell": "deploy.hardware.jodell:JodellGripper.from_params"},
-    "camera": {"realsense": "deploy.hardware.realsense:RealSenseCamera.from_params"},
-    "tactile": {"camera": "deploy.hardware.tactile_camera:TactileCamera.from_params"},
+    "robot": {"fairino": "deploy.hardware.fairino:FairinoRobot.from_params",
+              "sim": "deploy.hardware.sim:SimRobot.from_params"},
+    "gripper": {"jodell": "deploy.hardware.jodell:JodellGripper.from_params",
+                "sim": "deploy.hardware.sim:SimGripper.from_params"},
+    "camera": {"realsense": "deploy.hardware.realsense:RealSenseCamera.from_params",
+               "sim": "deploy.hardware.sim:SimCamera.from_params"},
+    "tactile": {"camera": "deploy.hardware.tactile_camera:TactileCamera.from_params",
+                "sim": "deploy.hardware.sim:SimTactile.from_params"},
 }
-# Simulated adapters are built by the simulated robot environment (sim/), which the evaluate
-# stage owns; a run asking for "sim" without it gets this hint rather than a bare KeyError.
-_SIM_HINT = (
-    "the 'sim' {kind} is provided by the simulated robot environment (sim/), which registers it "
-    "with deploy.interfaces.register_adapter('{kind}', 'sim', factory); run through the evaluate "
-    "stage, or register it first"
-)
 
 
 def register_adapter(kind: str, name: str, factory: AdapterFactory | str, *, replace: bool = False) -> None:
@@ -139,8 +137,6 @@ def make_adapter(kind: str, name: str, params: Any, **context: Any) -> Any:
     if kind not in _REGISTRY:
         raise ValueError(f"unknown adapter kind {kind!r}; kinds: {', '.join(ADAPTER_KINDS)}")
     if name not in _REGISTRY[kind]:
-        if name == "sim":
-            raise HardwareError(_SIM_HINT.format(kind=kind))
         known = ", ".join(available_adapters(kind)) or "none"
         raise HardwareError(f"deploy.hardware.{kind}: no adapter named {name!r} (registered: {known})")
     return _resolve(_REGISTRY[kind][name])(params, **context)

@@ -52,22 +52,9 @@ class DatasetParams:
     max_step_translation_m: float = 0.06
     anchor_window: int = 9
     smooth_steps: int = 5
-    # per task name ("default" for the others): "registered" labels the trajectory's SE(3)
-    # rotation; "none" keeps the first frame's orientation (the object keeps its orientation in
-    # the task's demonstrations, e.g. an upright cup carried and set down). Registering a
-    # symmetric, partly seen cup tilts by 15-20 deg over a demo that never tilts it, and a
-    # policy trained on that tilts the gripper (docs/policy.md).
-    rotation: dict[str, str] = field(default_factory=lambda: {"default": "registered", "stack": "none",
-                                                              "weight_sort": "none"})
-
     def __post_init__(self) -> None:
         if self.smooth_steps < 1 or self.smooth_steps % 2 == 0:
             raise ValueError(f"smooth_steps must be odd and >= 1, got {self.smooth_steps}")
-        if "default" not in self.rotation:
-            raise ValueError("rotation needs a 'default' entry")
-        for task, mode in self.rotation.items():
-            if mode not in ("registered", "none"):
-                raise ValueError(f"rotation.{task}={mode!r}: expected 'registered' or 'none'")
         if self.anchor_window < 0:
             raise ValueError(f"anchor_window must be >= 0 frames (0 = off), got {self.anchor_window}")
         if self.max_step_rotation_deg <= 0 or self.max_step_translation_m <= 0:
@@ -76,9 +63,6 @@ class DatasetParams:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
         if min(self.image_size, self.n_points, self.n_scene_points) <= 0:
             raise ValueError("image_size, n_points and n_scene_points must be positive")
-
-    def rotation_for(self, task: str) -> str:
-        return self.rotation.get(task, self.rotation["default"])
 
 
 @section("policy")

@@ -40,6 +40,7 @@ from pipeline.registration.smooth import clean_trajectory
 from pipeline.registration.track import manipulated_points
 from pipeline.formats import Episode, read_rig
 from pipeline.progress import progress_bar
+from pipeline.tasks import ROTATION_MODES
 from pipeline.video import read_video
 from pipeline.actions import actions_from_poses, pose_to_state, state_to_pose
 from ocra_train.config import DatasetParams
@@ -112,7 +113,7 @@ def object_centroids(object_cloud: np.ndarray, n_valid: np.ndarray | None, min_p
 def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetParams, index: int,
                  rotation: str = "registered") -> dict:
     """One episode's per-frame arrays (T, ...) under the dataset keys, plus its tactile cell size.
-    `rotation` "none" keeps the first frame's orientation throughout (dataset.rotation)."""
+    `rotation` "none" keeps the first frame's orientation throughout (tasks.<task>.rotation)."""
     try:
         clouds, _ = store.read_zarr(src.clouds, ["object_cloud", "scene_cloud", "n_valid"])
         traj, _ = store.read_zarr(src.trajectory)
@@ -178,9 +179,14 @@ def build_dataset(
     params: DatasetParams,
     task: str,
     manifest: dict | None = None,
+    rotation: str = "registered",
 ) -> dict:
     """Write the dataset Zarr at `out_path`; returns a summary (episodes, frames, split).
-    The labels' rotation follows `params.rotation_for(task)`."""
+    The labels' rotation is the task's (`tasks.<task>.rotation`, pipeline/tasks.py): "registered"
+    labels the trajectory's SE(3) rotation; "none" keeps the first frame's orientation (the
+    object keeps its orientation in the task's demonstrations, e.g. an upright cup carried and
+    set down: registering a symmetric, partly seen cup tilts by 15-20 deg over a demo that never
+    tilts it, and a policy trained on that tilts the gripper, docs/policy.md)."""
     if not sources:
         raise DatasetError(f"task {task}: no episodes to build a dataset from")
     rig = read_rig(sources[0].episode.task_dir)
@@ -189,7 +195,8 @@ def build_dataset(
     if any(has_tactile) and not all(has_tactile):
         missing = [s.episode_id for s, h in zip(sources, has_tactile) if not h]
         raise DatasetError(f"task {task}: episodes {missing} have no tactile_forces artifact but others do")
-    rotation = params.rotation_for(task)
+    if rotation not in ROTATION_MODES:
+        raise DatasetError(f"task {task}: rotation must be one of {', '.join(ROTATION_MODES)}, got {rotation!r}")
     episodes, cell_mm, replaced, label_err = [], None, 0, []
     with progress_bar(f"dataset {task}", total=len(sources)) as advance:
         for i, src in enumerate(sources):

@@ -17,9 +17,9 @@ import numpy as np  # noqa: E402
 
 from sim.config import SimConfig  # noqa: E402
 from sim.contacts import PadForceReader  # noqa: E402
-from sim.demonstrator import Demonstrator  # noqa: E402
 from sim.render import RigRenderer  # noqa: E402
 from sim.scenes import build_scene  # noqa: E402
+from sim.tasks import world_for  # noqa: E402
 
 
 def bench_sim(frames: int = 200, cfg: SimConfig | None = None, task: str = "stack",
@@ -32,14 +32,15 @@ def bench_sim(frames: int = 200, cfg: SimConfig | None = None, task: str = "stac
     if quick:
         frames = min(frames, 40)
     cfg = cfg or SimConfig()
-    scene = build_scene(task, np.random.default_rng(seed), cfg)
+    world = world_for(task)
+    scene = build_scene(task, np.random.default_rng(seed), cfg, world=world.name)
     model = mujoco.MjModel.from_xml_string(scene.xml)
     model.opt.timestep = cfg.timestep
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     pads = PadForceReader(model, scene.gripper.pad_geoms, scene.gripper.pad_sites)
     duration = frames / cfg.fps
-    demo = Demonstrator(scene, model, np.random.default_rng(seed), cfg.demonstrator, duration, pads)
+    demo = world.demonstrator(scene, model, np.random.default_rng(seed), cfg.demonstrator, duration, pads)
     demo.reset(data)
 
     # physics alone: one demonstration's worth of steps, with the demonstrator in the loop
@@ -57,7 +58,7 @@ def bench_sim(frames: int = 200, cfg: SimConfig | None = None, task: str = "stac
         # rendering alone, over the states of a replayed episode
         mujoco.mj_resetData(model, data)
         mujoco.mj_forward(model, data)
-        demo2 = Demonstrator(scene, model, np.random.default_rng(seed), cfg.demonstrator, duration, pads)
+        demo2 = world.demonstrator(scene, model, np.random.default_rng(seed), cfg.demonstrator, duration, pads)
         demo2.reset(data)
         render_s = render_cpu = 0.0
         t_ep = time.perf_counter()

@@ -4,7 +4,7 @@ Every field has a default, so an empty (or missing) section is valid::
 
     simulate:
       fps: 20
-      duration_s: {stack: 4.5, weight_sort: 5.0}   # or one number for every task
+      duration_s: {stack: 4.5}   # per task, or one number for every task; default: the world's
       fast_render: true
       cameras:
         cam0: {pos: [-0.10, -0.52, 0.45], lookat: [-0.10, 0.03, 0.0], fovy_deg: 55}
@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 
 from pipeline.config import section
 
-TASKS = ("stack", "weight_sort")
 WHITE_SIDES = ("left", "right", "random")
 
 
@@ -145,8 +144,8 @@ class SimConfig:
     fps: int = 20
     width: int = 224
     height: int = 224
-    duration_s: dict[str, float] | float = field(
-        default_factory=lambda: {"stack": 4.5, "weight_sort": 5.0})
+    # episode length per task name, or one number for all; a task not named: its world's DURATION_S
+    duration_s: dict[str, float] | float = field(default_factory=dict)
     physics_dt: float = 0.002  # adjusted so that a frame is a whole number of steps
     fast_render: bool = True  # True: no MSAA, no shadows (~3x faster); False: MSAA 4 + shadows
     distractors: tuple[int, int] = (2, 3)  # how many distractor objects per episode (min, max)
@@ -183,14 +182,15 @@ class SimConfig:
 
     # ------------------------------------------------------------------ derived
 
-    def duration_for(self, task: str) -> float:
+    def duration_for(self, task: str, default: float) -> float:
+        """The episode length of ``task`` (``default``: its world's DURATION_S)."""
         d = self.duration_s
         if isinstance(d, dict):
-            return float(d.get(task, 4.5))
+            return float(d.get(task, default))
         return float(d)
 
-    def n_frames(self, task: str) -> int:
-        return max(1, int(round(self.duration_for(task) * self.fps)))
+    def n_frames(self, task: str, default_duration_s: float) -> int:
+        return max(1, int(round(self.duration_for(task, default_duration_s) * self.fps)))
 
     @property
     def substeps(self) -> int:

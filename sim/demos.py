@@ -4,10 +4,15 @@
 parallel (episode i uses seed + i); ``generate_episode`` writes one episode folder atomically
 (built under a temporary sibling name, then renamed):
 
-    meta.json          ocra.episode/1, source "sim", seed, extra (weight_sort: weight class, mass)
+    meta.json          ocra.episode/1, source "sim", seed, extra (the world's, e.g. weight_sort's
+                       weight class and mass)
     <camera>.mp4       RGB per rig camera, n_frames at fps
     depth.zarr         sensor depth, uint16 mm (camera, T, H, W), 0 = no measurement
     truth/truth.zarr   ocra.truth/1: object poses, depth, segmentation, pad forces/poses, ...
+
+What is on the table, how the demonstrator moves and what counts as done are the task's world
+(sim/tasks/<world>.py, ``world`` argument, default the task's name); this module is the shared
+recording loop.
 
 Physics runs at ``cfg.timestep`` (~2 ms, exactly 1/(fps*substeps)) and a frame is recorded
 every ``substeps`` steps, so frame i shows the state at t = i / fps. Everything random comes
@@ -44,15 +49,13 @@ from pipeline.formats import (  # noqa: E402
     episode_id, write_meta, write_rig)
 from pipeline.store import atomic_path, clean_stale_temporaries, write_zarr  # noqa: E402
 from pipeline.video import write_video  # noqa: E402
-from sim.config import TASKS, SimConfig  # noqa: E402
+from sim.config import SimConfig  # noqa: E402
 from sim.contacts import PadForceReader  # noqa: E402
-from sim.demonstrator import ORDER as PHASES  # noqa: E402
-from sim.demonstrator import Demonstrator  # noqa: E402
 from sim.render import RigRenderer, rig_cameras  # noqa: E402
 from sim.scenes import Scene, build_scene  # noqa: E402
 from sim.sensor_depth import degrade_depth  # noqa: E402
+from sim.tasks import World, world_for  # noqa: E402
 
-WEIGHT_CLASSES = ("empty", "weighted")  # weight_sort: episode index parity picks the class
 SETTLE_S = 0.3  # physics before frame 0 so resting contacts settle
 PAD_FORCE_CONVENTION = (
     "force the touching objects exert on each pad, in the pad frame (z = pad normal toward the "
@@ -68,7 +71,7 @@ class FrameRecord:
 
     index: int
     time: float
-    phase: str  # demonstrator phase (sim.demonstrator.ORDER)
+    phase: str  # demonstrator phase (one of its script's ``phases``)
     object_poses: np.ndarray  # (n_objects, 4, 4) T_world_object, order of ctx.objects
     pad_poses: np.ndarray  # (2, 4, 4) T_world_pad [left, right]
     pad_forces: np.ndarray  # (2, 3) [normal, shear_x, shear_y] in the pad frame, N
@@ -133,27 +136,12 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
-def evaluate_success(scene: Scene, object_poses_last: np.ndarray) -> dict[str, Any]:
-    """Did the cup end upright, resting on the target (inside its footprint)?"""
-    cup = scene.manipulated
-    k_t = [o.name for o in scene.objects].index(scene.place_on)
-    T_cup, T_tgt = object_poses_last[0], object_poses_last[k_t]
-    tgt = scene.objects[k_t]
-    local = T_tgt[:3, :3].T @ (T_cup[:3, 3] - T_tgt[:3, 3])
-    half = np.asarray(tgt.shape["half_extents"])
-    inside = bool(np.all(np.abs(local[:2]) <= half[:2]))
-    gap = float(local[2] - half[2] - cup.shape["half_height"])  # cup bottom above target top
-    tilt = float(np.degrees(np.arccos(np.clip(T_cup[2, 2], -1, 1))))
-    ok = inside and abs(gap) < 0.005 and tilt < 10.0
-    return {"success": ok, "inside": inside, "bottom_gap_m": gap, "tilt_deg": tilt,
-            "target": scene.place_on, "offset_xy_m": [float(local[0]), float(local[1])]}
-
-
-def _build(task: str, index: int, seed: int, cfg: SimConfig, gripper: str):
+def _build(task: str, index: int, seed: int, cfg: SimConfig, gripper: str, world: World | None = None):
+    world = world or world_for(task)
     root = np.random.SeedSequence(seed)
     scene_ss, demo_ss, sensor_ss, hook_ss, video_ss = root.spawn(5)
-    variant = WEIGHT_CLASSES[index % 2] if task == "weight_sort" else None
-    scene = build_scene(task, np.random.default_rng(scene_ss), cfg, gripper, variant)
+    scene = build_scene(task, np.random.default_rng(scene_ss), cfg, gripper, world.episode_variant(index),
+                        world=world.name)
     model = mujoco.MjModel.from_xml_string(scene.xml)
     model.opt.timestep = cfg.timestep
     data = mujoco.MjData(model)
@@ -163,10 +151,11 @@ def _build(task: str, index: int, seed: int, cfg: SimConfig, gripper: str):
     return scene, model, data, rngs
 
 
-def task_rig(task: str, cfg: SimConfig | None = None, tactile_pads: dict[str, TactilePad] | None = None) -> Rig:
+def task_rig(task: str, cfg: SimConfig | None = None, tactile_pads: dict[str, TactilePad] | None = None,
+             world: str | None = None) -> Rig:
     """The task's rig (cameras are fixed by cfg; every episode shares them)."""
     cfg = cfg or SimConfig()
-    _, model, data, _ = _build(task, 0, 0, cfg, "demonstrator")
+    _, model, data, _ = _build(task, 0, 0, cfg, "demonstrator", world_for(task, world=world))
     cams = rig_cameras(model, data, cfg.camera_names, cfg.width, cfg.height)
     return Rig(cameras=cams, tactile_pads=dict(tactile_pads or {}), T_world_robot_base=np.eye(4))
 
@@ -174,33 +163,42 @@ def task_rig(task: str, cfg: SimConfig | None = None, tactile_pads: dict[str, Ta
 # ----------------------------------------------------------------------------- one episode
 
 
-def generate_episode(task: str, index: int, seed: int, out_task_dir: str | os.PathLike,
-                     cfg: SimConfig | None = None, hooks: Sequence[HookFactory] = (),
-                     gripper: str = "demonstrator") -> dict[str, Any]:
-    """Simulate, render and write ``<out_task_dir>/episodes/<episode_id(index)>/`` atomically.
+@dataclass
+class _Recording:
+    """One episode's recorded arrays (frames along axis 0, or 1 for per-camera arrays)."""
 
-    Returns a summary: episode id, n_frames, success (cup ended on its target), seconds, and
-    for weight_sort the weight class."""
-    t_start = time.perf_counter()
-    cfg = cfg or SimConfig()
-    if task not in TASKS:
-        raise ValueError(f"unknown sim task {task!r}; known: {', '.join(TASKS)}")
-    scene, model, data, rngs = _build(task, index, seed, cfg, gripper)
-    fps, n_frames, sub, dt = cfg.fps, cfg.n_frames(task), cfg.substeps, cfg.timestep
-    spec = scene.gripper
+    rgb: np.ndarray
+    depth: np.ndarray
+    seg: np.ndarray
+    sensor: np.ndarray
+    obj_poses: np.ndarray
+    pad_poses: np.ndarray
+    pad_forces: np.ndarray
+    pad_contact: np.ndarray
+    hand_pose: np.ndarray
+    opening: np.ndarray
+    phase: np.ndarray
 
+    @classmethod
+    def empty(cls, C: int, T: int, H: int, W: int, n_objects: int) -> _Recording:
+        return cls(np.empty((C, T, H, W, 3), np.uint8), np.empty((C, T, H, W), np.float32),
+                   np.empty((C, T, H, W), np.uint8), np.empty((C, T, H, W), np.uint16),
+                   np.empty((T, n_objects, 4, 4)), np.empty((T, 2, 4, 4)), np.empty((T, 2, 3)),
+                   np.empty((T, 2), np.int16), np.empty((T, 4, 4)), np.empty(T), np.empty(T, np.uint8))
+
+    def truth_arrays(self) -> dict[str, np.ndarray]:
+        return {"object_poses": self.obj_poses, "depth": self.depth, "segmentation": self.seg,
+                "pad_forces": self.pad_forces, "pad_poses": self.pad_poses, "pad_contact": self.pad_contact,
+                "demonstrator_pose": self.hand_pose, "gripper_opening": self.opening, "phase": self.phase}
+
+
+def _record(ctx: EpisodeContext, demo, pads: PadForceReader, hooks: list, rngs: dict) -> _Recording:
+    """Settle, then step the demonstrator through the episode, recording every frame."""
+    cfg, model, data, scene = ctx.cfg, ctx.model, ctx.data, ctx.scene
+    fps, n_frames, sub, dt = cfg.fps, ctx.n_frames, cfg.substeps, cfg.timestep
     obj_bodies = [model.body(o.body).id for o in scene.objects]
-    geom_obj = {g: k for k, b in enumerate(obj_bodies) for g in range(model.ngeom) if model.geom_bodyid[g] == b}
-    pads = PadForceReader(model, spec.pad_geoms, spec.pad_sites, geom_obj)
-    demo = Demonstrator(scene, model, rngs["demo"], cfg.demonstrator, n_frames / fps, pads)
-    hand = model.body(spec.root_body).id
-    jadr = [model.jnt_qposadr[model.joint(j).id] for j in spec.finger_joints]
-    cams = rig_cameras(model, data, cfg.camera_names, cfg.width, cfg.height)
-    rig = Rig(cameras=cams, T_world_robot_base=np.eye(4))
-    objects_attrs = [o.to_attrs() for o in scene.objects]
-    ctx = EpisodeContext(task, index, seed, cfg, scene, model, data, rig, n_frames, objects_attrs,
-                         rngs["hook"], dict(scene.extra))
-    active_hooks = [h() for h in hooks]
+    hand = model.body(scene.gripper.root_body).id
+    jadr = [model.jnt_qposadr[model.joint(j).id] for j in scene.gripper.finger_joints]
     renderer = RigRenderer(model, cfg.camera_names, cfg.width, cfg.height, scene.body_labels(),
                            fast=cfg.fast_render)
     try:
@@ -209,23 +207,10 @@ def generate_episode(task: str, index: int, seed: int, out_task_dir: str | os.Pa
         for _ in range(int(round(SETTLE_S / dt))):
             demo.apply(0.0, data)
             mujoco.mj_step(model, data)
-        for h in active_hooks:
+        for h in hooks:
             h.on_start(ctx)
-
-        C, H, W = len(cams), cfg.height, cfg.width
-        rgb = np.empty((C, n_frames, H, W, 3), np.uint8)
-        depth = np.empty((C, n_frames, H, W), np.float32)
-        seg = np.empty((C, n_frames, H, W), np.uint8)
-        sensor = np.empty((C, n_frames, H, W), np.uint16)
-        obj_poses = np.empty((n_frames, len(obj_bodies), 4, 4))
-        pad_poses = np.empty((n_frames, 2, 4, 4))
-        pad_forces = np.empty((n_frames, 2, 3))
-        pad_contact = np.empty((n_frames, 2), np.int16)
-        hand_pose = np.empty((n_frames, 4, 4))
-        opening = np.empty(n_frames)
-        phase = np.empty(n_frames, np.uint8)
-        fxs = [c.fx for c in cams.values()]
-
+        rec = _Recording.empty(len(ctx.rig.cameras), n_frames, cfg.height, cfg.width, len(obj_bodies))
+        fxs = [c.fx for c in ctx.rig.cameras.values()]
         for f in range(n_frames):
             t = f / fps
             # Command for time t, then forward dynamics: the recorded state, contacts and
@@ -235,22 +220,22 @@ def generate_episode(task: str, index: int, seed: int, out_task_dir: str | os.Pa
             mujoco.mj_forward(model, data)
             ph = demo.phase
             for k, b in enumerate(obj_bodies):
-                obj_poses[f, k] = _pose(data.xpos[b], data.xmat[b])
+                rec.obj_poses[f, k] = _pose(data.xpos[b], data.xmat[b])
             pf, pp, pc = pads.pad_forces(data)
-            pad_forces[f], pad_poses[f], pad_contact[f] = pf, pp, pc
-            hand_pose[f] = _pose(data.xpos[hand], data.xmat[hand])
-            opening[f] = float(data.qpos[jadr[0]] + data.qpos[jadr[1]])
-            phase[f] = PHASES.index(ph)
+            rec.pad_forces[f], rec.pad_poses[f], rec.pad_contact[f] = pf, pp, pc
+            rec.hand_pose[f] = _pose(data.xpos[hand], data.xmat[hand])
+            rec.opening[f] = float(data.qpos[jadr[0]] + data.qpos[jadr[1]])
+            rec.phase[f] = demo.phases.index(ph)
             im, dp, lb = renderer.render(data)
-            rgb[:, f], depth[:, f], seg[:, f] = im, dp, lb
+            rec.rgb[:, f], rec.depth[:, f], rec.seg[:, f] = im, dp, lb
             if cfg.sensor_depth.enabled:
-                for c in range(C):
-                    sensor[c, f] = degrade_depth(dp[c], im[c], fxs[c], rngs["sensor"], cfg.sensor_depth)
-            if active_hooks:
-                rec = FrameRecord(f, t, ph, obj_poses[f].copy(), pp, pf, pc.copy(), hand_pose[f].copy(),
-                                  float(opening[f]), im, dp, lb)
-                for h in active_hooks:
-                    h.on_frame(ctx, rec)
+                for c in range(len(fxs)):
+                    rec.sensor[c, f] = degrade_depth(dp[c], im[c], fxs[c], rngs["sensor"], cfg.sensor_depth)
+            if hooks:
+                fr = FrameRecord(f, t, ph, rec.obj_poses[f].copy(), pp, pf, pc.copy(), rec.hand_pose[f].copy(),
+                                 float(rec.opening[f]), im, dp, lb)
+                for h in hooks:
+                    h.on_frame(ctx, fr)
             if f < n_frames - 1:
                 for s in range(sub):
                     if s > 0:
@@ -258,60 +243,80 @@ def generate_episode(task: str, index: int, seed: int, out_task_dir: str | os.Pa
                     mujoco.mj_step(model, data)
     finally:
         renderer.close()
+    return rec
 
-    result = evaluate_success(scene, obj_poses[-1])
+
+def _write(ep_dir: Path, ctx: EpisodeContext, rec: _Recording, truth_attrs: dict, extra: dict,
+           hooks: list, video_rng: np.random.Generator) -> None:
+    """The episode folder, atomically: videos, sensor depth, truth, the hooks' files, meta."""
+    cfg, cams = ctx.cfg, ctx.rig.cameras
+    with atomic_path(ep_dir) as tmp:
+        tmp.mkdir(parents=True)
+        video_rgb = rec.rgb
+        if cfg.video.rgb_noise_std > 0:
+            noise = video_rng.normal(0, cfg.video.rgb_noise_std, rec.rgb.shape)
+            video_rgb = np.clip(rec.rgb + noise, 0, 255).astype(np.uint8)
+        for c, name in enumerate(cams):
+            write_video(tmp / f"{name}.mp4", video_rgb[c], fps=cfg.fps, crf=cfg.video.crf,
+                        pix_fmt=cfg.video.pix_fmt)
+        if cfg.sensor_depth.enabled:
+            write_zarr(tmp / SENSOR_DEPTH_FILE, {"depth": rec.sensor},
+                       attrs={"cameras": list(cams), "unit": "mm"}, frame_axes={"depth": 2})
+        write_zarr(tmp / TRUTH_DIR / TRUTH_FILE, rec.truth_arrays(), attrs=_jsonable(truth_attrs),
+                   frame_axes={"object_poses": 1, "depth": 2, "segmentation": 2, "pad_forces": 1,
+                               "pad_poses": 1, "pad_contact": 1, "demonstrator_pose": 1,
+                               "gripper_opening": 1, "phase": 1})
+        for h in hooks:
+            more = h.on_finish(ctx, tmp)
+            if more:
+                extra.update(more)
+        meta = EpisodeMeta(task=ctx.task, fps=float(cfg.fps), n_frames=ctx.n_frames, prompts=ctx.scene.prompts,
+                           source="sim", seed=int(ctx.seed), extra=_jsonable(extra))
+        write_meta(tmp, meta)
+
+
+def generate_episode(task: str, index: int, seed: int, out_task_dir: str | os.PathLike,
+                     cfg: SimConfig | None = None, hooks: Sequence[HookFactory] = (),
+                     gripper: str = "demonstrator", world: str | None = None) -> dict[str, Any]:
+    """Simulate, render and write ``<out_task_dir>/episodes/<episode_id(index)>/`` atomically.
+
+    Returns a summary: episode id, n_frames, success (the world's outcome of the final poses),
+    seconds, the scene's extra (e.g. weight_sort's weight class)."""
+    t_start = time.perf_counter()
+    cfg = cfg or SimConfig()
+    w = world_for(task, world=world)
+    scene, model, data, rngs = _build(task, index, seed, cfg, gripper, w)
+    n_frames = cfg.n_frames(task, w.duration_s)
+    obj_bodies = [model.body(o.body).id for o in scene.objects]
+    geom_obj = {g: k for k, b in enumerate(obj_bodies) for g in range(model.ngeom) if model.geom_bodyid[g] == b}
+    pads = PadForceReader(model, scene.gripper.pad_geoms, scene.gripper.pad_sites, geom_obj)
+    demo = w.demonstrator(scene, model, rngs["demo"], cfg.demonstrator, n_frames / cfg.fps, pads)
+    cams = rig_cameras(model, data, cfg.camera_names, cfg.width, cfg.height)
+    rig = Rig(cameras=cams, T_world_robot_base=np.eye(4))
+    objects_attrs = [o.to_attrs() for o in scene.objects]
+    ctx = EpisodeContext(task, index, seed, cfg, scene, model, data, rig, n_frames, objects_attrs,
+                         rngs["hook"], dict(scene.extra))
+    active_hooks = [h() for h in hooks]
+    rec = _record(ctx, demo, pads, active_hooks, rngs)
+
+    result = w.outcome(scene, rec.obj_poses[-1])
     extra = dict(scene.extra)
     extra["demo_success"] = bool(result["success"])
     truth_attrs = {
-        "schema": TRUTH_SCHEMA,
-        "cameras": list(cams),
-        "pads": list(PAD_NAMES),
-        "objects": objects_attrs,
-        "fps": fps,
-        "timestep": dt,
-        "gripper": spec.kind,
-        "pad_force_convention": PAD_FORCE_CONVENTION,
-        "phases": list(PHASES),
-        "demonstrator_style": demo.style.to_dict(),
-        "events_s": demo.events,
-        "outcome": result,
+        "schema": TRUTH_SCHEMA, "cameras": list(cams), "pads": list(PAD_NAMES), "objects": objects_attrs,
+        "fps": cfg.fps, "timestep": cfg.timestep, "gripper": scene.gripper.kind,
+        "pad_force_convention": PAD_FORCE_CONVENTION, "phases": list(demo.phases),
+        "demonstrator_style": demo.style.to_dict(), "events_s": demo.events, "outcome": result,
         "distractors": scene.distractors,
     }
     if not (Path(out_task_dir) / "rig.json").exists():  # a standalone call: make the folder complete
         write_rig(out_task_dir, rig)
-    ep_dir = Path(out_task_dir) / "episodes" / episode_id(index)
-    with atomic_path(ep_dir) as tmp:
-        tmp.mkdir(parents=True)
-        video_rgb = rgb
-        if cfg.video.rgb_noise_std > 0:
-            noise = rngs["video"].normal(0, cfg.video.rgb_noise_std, rgb.shape)
-            video_rgb = np.clip(rgb + noise, 0, 255).astype(np.uint8)
-        for c, name in enumerate(cams):
-            write_video(tmp / f"{name}.mp4", video_rgb[c], fps=fps, crf=cfg.video.crf,
-                        pix_fmt=cfg.video.pix_fmt)
-        if cfg.sensor_depth.enabled:
-            write_zarr(tmp / SENSOR_DEPTH_FILE, {"depth": sensor},
-                       attrs={"cameras": list(cams), "unit": "mm"}, frame_axes={"depth": 2})
-        write_zarr(
-            tmp / TRUTH_DIR / TRUTH_FILE,
-            {"object_poses": obj_poses, "depth": depth, "segmentation": seg, "pad_forces": pad_forces,
-             "pad_poses": pad_poses, "pad_contact": pad_contact, "demonstrator_pose": hand_pose,
-             "gripper_opening": opening, "phase": phase},
-            attrs=_jsonable(truth_attrs),
-            frame_axes={"object_poses": 1, "depth": 2, "segmentation": 2, "pad_forces": 1,
-                        "pad_poses": 1, "pad_contact": 1, "demonstrator_pose": 1,
-                        "gripper_opening": 1, "phase": 1})
-        for h in active_hooks:
-            more = h.on_finish(ctx, tmp)
-            if more:
-                extra.update(more)
-        meta = EpisodeMeta(task=task, fps=float(fps), n_frames=n_frames, prompts=scene.prompts,
-                           source="sim", seed=int(seed), extra=_jsonable(extra))
-        write_meta(tmp, meta)
+    _write(Path(out_task_dir) / "episodes" / episode_id(index), ctx, rec, truth_attrs, extra, active_hooks,
+           rngs["video"])
     return {
         "episode": episode_id(index), "seed": int(seed), "n_frames": n_frames,
-        "success": bool(result["success"]), "weight_class": scene.extra.get("weight_class"),
-        "grip_force_n": demo.style.grip_force_n, "seconds": time.perf_counter() - t_start,
+        "success": bool(result["success"]), "extra": dict(scene.extra),
+        "grip_force_n": getattr(demo.style, "grip_force_n", None), "seconds": time.perf_counter() - t_start,
         "outcome": result,
     }
 
@@ -320,19 +325,20 @@ def generate_episode(task: str, index: int, seed: int, out_task_dir: str | os.Pa
 
 
 def _episode_job(job: tuple) -> dict[str, Any]:
-    task, index, seed, task_dir, cfg, hooks, gripper = job
-    return generate_episode(task, index, seed, task_dir, cfg, hooks, gripper)
+    task, index, seed, task_dir, cfg, hooks, gripper, world = job
+    return generate_episode(task, index, seed, task_dir, cfg, hooks, gripper, world)
 
 
 def generate_task(task: str, n_episodes: int, seed: int = 0, out_root: str | os.PathLike = "data/raw",
                   cfg: SimConfig | None = None, workers: int | None = None,
-                  hooks: Sequence[HookFactory] = (), gripper: str = "demonstrator") -> list[dict[str, Any]]:
+                  hooks: Sequence[HookFactory] = (), gripper: str = "demonstrator",
+                  world: str | None = None) -> list[dict[str, Any]]:
     """Write ``<out_root>/<task>/rig.json`` and ``episodes/<episode_id(i)>/`` for i < n_episodes
     (seed + i each) with a process pool and a progress bar; returns the per-episode summaries.
-    Simulated episodes from an earlier, longer run (ids >= n_episodes) are removed."""
+    Simulated episodes from an earlier, longer run (ids >= n_episodes) are removed. ``world``
+    names the task's world (default: params.yaml's tasks.<task>.world, else the task's name)."""
     cfg = cfg or SimConfig()
-    if task not in TASKS:
-        raise ValueError(f"unknown sim task {task!r}; known: {', '.join(TASKS)}")
+    world = world_for(task, world=world).name  # fails early, naming the worlds there are
     if n_episodes <= 0:
         raise ValueError(f"n_episodes must be positive, got {n_episodes}")
     from pipeline.executor import run_map
@@ -341,7 +347,7 @@ def generate_task(task: str, n_episodes: int, seed: int = 0, out_root: str | os.
     pads: dict[str, TactilePad] = {}
     for h in hooks:
         pads.update(getattr(h, "tactile_pads", None) or {})
-    write_rig(task_dir, task_rig(task, cfg, pads))
+    write_rig(task_dir, task_rig(task, cfg, pads, world))
     ep_root = task_dir / "episodes"
     ep_root.mkdir(parents=True, exist_ok=True)
     clean_stale_temporaries(ep_root)
@@ -349,7 +355,7 @@ def generate_task(task: str, n_episodes: int, seed: int = 0, out_root: str | os.
     for p in ep_root.iterdir():
         if p.is_dir() and p.name not in keep and _is_sim_episode(p):
             shutil.rmtree(p)
-    jobs = [(task, i, seed + i, str(task_dir), cfg, tuple(hooks), gripper) for i in range(n_episodes)]
+    jobs = [(task, i, seed + i, str(task_dir), cfg, tuple(hooks), gripper, world) for i in range(n_episodes)]
     return run_map(_episode_job, jobs, workers=workers, desc=f"simulate {task}")
 
 

@@ -1,20 +1,16 @@
-"""Task scenes as MJCF built in code: a textured table in a room, lights, the task objects,
-2-3 distractors and a swappable gripper, randomised per episode from a seeded Generator.
+"""Scene building blocks, as MJCF built in code: a textured table in a room, lights, cameras,
+cups and boxes, 2-3 distractors, a swappable gripper, and the occupancy grid that keeps them
+apart, randomised per episode from a seeded Generator.
 
 World frame (= rig frame): origin at the centre of the table top, z up, y away from the
 cameras, x to the cameras' right. Every labelled object is one free body whose frame is its
 collision geom's centre, so truth ``object_poses`` and the ``shape`` in truth attrs agree.
 
-Tasks (``TASKS``):
-
-- ``stack``: a red plastic cup is carried onto a brown cardboard box.
-  Prompts: "red cup", context ["brown box"].
-- ``weight_sort``: an identical-looking red cup, empty (50 g) or weighted (300 g), goes onto
-  the white tray when empty and the black tray when weighted.
-  Prompts: "red cup", context ["white tray", "black tray"].
-
-``build_scene(task, rng, cfg, gripper="demonstrator")`` returns a ``Scene`` (the MJCF string
-plus what the demonstrator and the truth recorder need); ``scene_xml`` returns only the string.
+What a task puts on the table is its world's (sim/tasks/<world>.py: ``scene(rng, cfg,
+variant)`` returns a ``Layout``). ``build_scene(task, rng, cfg, gripper="demonstrator",
+variant=None, world=None)`` adds the room, the clutter and the gripper and returns a ``Scene``
+(the MJCF string plus what the demonstrator and the truth recorder need); ``scene_xml``
+returns only the string.
 """
 
 from __future__ import annotations
@@ -26,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.formats import Prompts
-from sim.config import TASKS, SimConfig
+from sim.config import SimConfig
 from sim.grippers import GRIPPERS, GripperParts, GripperSpec
 
 # --------------------------------------------------------------------------- task objects
@@ -36,10 +32,6 @@ CUP_HALF_HEIGHT = 0.035  # 70 mm tall
 CUP_MASS_EMPTY = 0.05
 CUP_MASS_WEIGHTED = 0.30
 CUP_RGBA = (0.78, 0.07, 0.06, 1.0)
-BOX_HALF = (0.055, 0.05, 0.04)  # 110 x 100 x 80 mm
-BOX_MASS = 0.4
-TRAY_HALF = (0.07, 0.065, 0.005)  # 140 x 130 x 10 mm mats
-TRAY_MASS = 0.25
 
 TABLE_HALF = (0.55, 0.42, 0.015)
 TABLE_CENTRE_Y = 0.05
@@ -87,6 +79,7 @@ class Scene:
     cameras: list[str]
     extra: dict[str, Any] = field(default_factory=dict)  # goes to meta.json "extra"
     distractors: list[dict[str, Any]] = field(default_factory=list)
+    world: str = ""  # the sim/tasks world that built it
 
     @property
     def manipulated(self) -> SceneObject:
@@ -145,7 +138,7 @@ def _in_view(cfg: SimConfig, point, margin: float = 0.08) -> bool:
     return True
 
 
-class _Occupancy:
+class Occupancy:
     """Footprints on the table as a 4 mm grid, for rejection sampling of object placements."""
 
     RES = 0.004
@@ -242,7 +235,7 @@ def _camera_xml(cfg: SimConfig) -> str:
     return "\n    ".join(out)
 
 
-def _cup_xml(obj: SceneObject, inertia_scale: float = 1.0) -> str:
+def cup_xml(obj: SceneObject, inertia_scale: float = 1.0) -> str:
     r, hh, m = CUP_RADIUS, CUP_HALF_HEIGHT, obj.mass_kg
     # A thin-walled plastic cup has more inertia per mass than a solid cylinder; a weight at
     # its bottom is closer to solid. Either way the inertia scales with the mass.
@@ -259,7 +252,7 @@ def _cup_xml(obj: SceneObject, inertia_scale: float = 1.0) -> str:
     </body>"""
 
 
-def _box_xml(obj: SceneObject, material: str, tape: bool = False) -> str:
+def box_xml(obj: SceneObject, material: str, tape: bool = False) -> str:
     hx, hy, hz = obj.shape["half_extents"]
     tape_xml = (f'<geom name="{obj.body}_tape" type="box" size="{_f(0.018, hy + 0.0002, 0.0001)}" '
                 f'pos="0 0 {hz + 0.0001:.6g}" material="mat_tape" contype="0" conaffinity="0"/>'
@@ -273,7 +266,7 @@ def _box_xml(obj: SceneObject, material: str, tape: bool = False) -> str:
     </body>"""
 
 
-def _distractors(rng: np.random.Generator, occ: _Occupancy, keepout: list[tuple], n: int,
+def _distractors(rng: np.random.Generator, occ: Occupancy, keepout: list[tuple], n: int,
                  cfg: SimConfig) -> tuple[str, list[dict]]:
     """Static clutter in colours no prompt uses; never in a task object's line of sight."""
     for fp in keepout:
@@ -316,74 +309,24 @@ def _distractors(rng: np.random.Generator, occ: _Occupancy, keepout: list[tuple]
     return "".join(xml), info
 
 
-def _sight_keepout(x: float, y: float, half_width: float) -> tuple:
+def sight_keepout(x: float, y: float, half_width: float) -> tuple:
     """The strip between an object and the cameras (at -y), where clutter would occlude it."""
     depth = 0.35
     return ("rect", x, y - depth / 2, half_width, depth / 2, 0.0)
 
 
-# --------------------------------------------------------------------------- tasks
+# --------------------------------------------------------------------------- a scene
 
 
-def _layout_stack(rng: np.random.Generator) -> tuple[list[SceneObject], str, list[tuple]]:
-    side = 1.0 if rng.random() < 0.5 else -1.0  # cup on the left (side=1) or the right
-    for _ in range(500):
-        mid, dx = rng.uniform(-0.025, 0.025), rng.uniform(0.14, 0.21)
-        cx, cy = mid - side * dx / 2, rng.uniform(-0.10, 0.06)
-        bx, by = mid + side * dx / 2, rng.uniform(-0.06, 0.08)
-        byaw = rng.uniform(-0.5, 0.5)
-        occ = _Occupancy()
-        occ.add(("rect", bx, by, BOX_HALF[0], BOX_HALF[1], byaw))
-        # the open fingers reach ~58 mm from the cup axis: keep 75 mm to the box
-        if occ.free(("circle", cx, cy, 0.0), margin=0.075):
-            break
-    else:  # pragma: no cover - the ranges above always admit layouts
-        raise RuntimeError("stack: no collision-free layout found")
-    cup = SceneObject("red cup", "cup", 1, "manipulated",
-                      {"type": "cylinder", "radius": CUP_RADIUS, "half_height": CUP_HALF_HEIGHT},
-                      CUP_MASS_EMPTY, (cx, cy, CUP_HALF_HEIGHT), rng.uniform(-math.pi, math.pi))
-    box = SceneObject("brown box", "box", 2, "context",
-                      {"type": "box", "half_extents": list(BOX_HALF)}, BOX_MASS, (bx, by, BOX_HALF[2]), byaw)
-    keepout = [("circle", cx, cy, 0.10), ("rect", bx, by, BOX_HALF[0] + 0.05, BOX_HALF[1] + 0.05, byaw),
-               ("rect", (cx + bx) / 2, (cy + by) / 2, abs(bx - cx) / 2, 0.06, 0.0),
-               _sight_keepout(cx, cy, 0.08), _sight_keepout(bx, by, 0.11)]
-    return [cup, box], "brown box", keepout
+@dataclass
+class Layout:
+    """What a task world puts on the table (its ``scene(rng, cfg, variant)`` returns one)."""
 
-
-def _layout_weight_sort(rng: np.random.Generator, weight_class: str, white_side: str = "random",
-                        ) -> tuple[list[SceneObject], str, list[tuple]]:
-    drawn_left = rng.random() < 0.5  # drawn in every mode: `random` keeps its scenes from before the option
-    white_left = drawn_left if white_side == "random" else white_side == "left"
-    for _ in range(500):
-        cx, cy = rng.uniform(-0.05, 0.05), rng.uniform(-0.13, -0.07)
-        xw = (-1 if white_left else 1) * rng.uniform(0.095, 0.12)
-        xb = -np.sign(xw) * rng.uniform(0.095, 0.12)
-        yw, yb = rng.uniform(0.03, 0.09), rng.uniform(0.03, 0.09)
-        aw, ab = rng.uniform(-0.25, 0.25), rng.uniform(-0.25, 0.25)
-        occ = _Occupancy()
-        occ.add(("rect", xw, yw, TRAY_HALF[0], TRAY_HALF[1], aw))
-        ok_b = occ.free(("rect", xb, yb, TRAY_HALF[0], TRAY_HALF[1], ab), margin=0.015)
-        occ.add(("rect", xb, yb, TRAY_HALF[0], TRAY_HALF[1], ab))
-        if ok_b and occ.free(("circle", cx, cy, 0.0), margin=0.075):
-            break
-    else:  # pragma: no cover
-        raise RuntimeError("weight_sort: no collision-free layout found")
-    mass = CUP_MASS_WEIGHTED if weight_class == "weighted" else CUP_MASS_EMPTY
-    cup = SceneObject("red cup", "cup", 1, "manipulated",
-                      {"type": "cylinder", "radius": CUP_RADIUS, "half_height": CUP_HALF_HEIGHT},
-                      mass, (cx, cy, CUP_HALF_HEIGHT), rng.uniform(-math.pi, math.pi))
-    tray_shape = {"type": "box", "half_extents": list(TRAY_HALF)}
-    white = SceneObject("white tray", "tray_white", 2, "context", tray_shape, TRAY_MASS,
-                        (xw, yw, TRAY_HALF[2]), aw)
-    black = SceneObject("black tray", "tray_black", 3, "context", tray_shape, TRAY_MASS,
-                        (xb, yb, TRAY_HALF[2]), ab)
-    target = "black tray" if weight_class == "weighted" else "white tray"
-    keepout = [("circle", cx, cy, 0.10)]
-    for t in (white, black):
-        keepout.append(("rect", t.pos[0], t.pos[1], TRAY_HALF[0] + 0.04, TRAY_HALF[1] + 0.04, t.yaw))
-        keepout.append(_sight_keepout(t.pos[0], t.pos[1], 0.09))
-    keepout += [_sight_keepout(cx, cy, 0.08), ("rect", 0.0, 0.0, 0.2, 0.05, 0.0)]
-    return [cup, white, black], target, keepout
+    objects: list[SceneObject]  # labelled objects in label order (object 0 = manipulated)
+    place_on: str  # the object the manipulated one must end on (its name)
+    keepout: list[tuple]  # footprints clutter must avoid (Occupancy shapes)
+    objects_xml: str  # the objects' MJCF bodies (cup_xml, box_xml or the world's own)
+    extra: dict[str, Any] = field(default_factory=dict)  # goes to meta.json "extra"
 
 
 def hand_start_pose(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -393,44 +336,33 @@ def hand_start_pose(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
 
 
 def build_scene(task: str, rng: np.random.Generator, cfg: SimConfig | None = None,
-                gripper: str = "demonstrator", variant: str | None = None) -> Scene:
-    """A randomised scene for ``task``. ``variant`` picks the weight class of weight_sort
-    ("empty" | "weighted"; None draws it from rng). ``gripper`` picks the gripper builder."""
+                gripper: str = "demonstrator", variant: str | None = None, world: str | None = None) -> Scene:
+    """A randomised scene of ``task``'s world (``world``, else params.yaml's tasks.<task>.world,
+    else the task's name). ``variant`` picks a world's scene variant (weight_sort: "empty" |
+    "weighted"; None: the world draws it). ``gripper`` picks the gripper builder."""
+    from sim.tasks import world_for
+
     cfg = cfg or SimConfig()
-    if task not in TASKS:
-        raise ValueError(f"unknown sim task {task!r}; known: {', '.join(TASKS)}")
+    w = world_for(task, world=world)
     if gripper not in GRIPPERS:
         raise ValueError(f"unknown gripper {gripper!r}; known: {', '.join(GRIPPERS)}")
-    extra: dict[str, Any] = {}
-    if task == "stack":
-        objects, place_on, keepout = _layout_stack(rng)
-        prompts = Prompts("red cup", ("brown box",))
-        objects_xml = _cup_xml(objects[0], 1.6) + _box_xml(objects[1], "mat_box", tape=True)
-    else:
-        if variant is None:
-            variant = "weighted" if rng.random() < 0.5 else "empty"
-        if variant not in ("empty", "weighted"):
-            raise ValueError(f"weight_sort variant must be 'empty' or 'weighted', got {variant!r}")
-        objects, place_on, keepout = _layout_weight_sort(rng, variant, cfg.weight_sort_white_side)
-        prompts = Prompts("red cup", ("white tray", "black tray"))
-        objects_xml = (_cup_xml(objects[0], 1.6 if variant == "empty" else 1.0)
-                       + _box_xml(objects[1], "mat_tray_white") + _box_xml(objects[2], "mat_tray_black"))
-        extra = {"weight_class": variant, "cup_mass_kg": objects[0].mass_kg}
-
+    layout = w.scene(rng, cfg, variant)
     lo, hi = cfg.distractors
     n_distract = int(rng.integers(lo, hi + 1))
-    distract_xml, distract_info = _distractors(rng, _Occupancy(), keepout, n_distract, cfg)
+    distract_xml, distract_info = _distractors(rng, Occupancy(), layout.keepout, n_distract, cfg)
     start_pos, start_quat = hand_start_pose(rng)
     parts: GripperParts = GRIPPERS[gripper](rng, start_pos, start_quat)
-    xml = _assemble(task, cfg, _room_assets(rng), _room_body(rng), objects_xml, distract_xml, parts)
-    return Scene(task=task, xml=xml, objects=objects, prompts=prompts, place_on=place_on,
-                 gripper=parts.spec, cameras=cfg.camera_names, extra=extra, distractors=distract_info)
+    xml = _assemble(task, cfg, _room_assets(rng) + w.assets, _room_body(rng), layout.objects_xml,
+                    distract_xml, parts)
+    return Scene(task=task, xml=xml, objects=layout.objects, prompts=w.prompts, place_on=layout.place_on,
+                 gripper=parts.spec, cameras=cfg.camera_names, extra=dict(layout.extra),
+                 distractors=distract_info, world=w.name)
 
 
 def scene_xml(task: str, rng: np.random.Generator, cfg: SimConfig | None = None,
-              gripper: str = "demonstrator", variant: str | None = None) -> str:
+              gripper: str = "demonstrator", variant: str | None = None, world: str | None = None) -> str:
     """The MJCF string of ``build_scene`` (e.g. to open in ``python -m mujoco.viewer``)."""
-    return build_scene(task, rng, cfg, gripper, variant).xml
+    return build_scene(task, rng, cfg, gripper, variant, world).xml
 
 
 def _assemble(task: str, cfg: SimConfig, room_assets: str, room_body: str, objects_xml: str,

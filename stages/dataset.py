@@ -3,7 +3,7 @@
     python -m stages.dataset --task stack
 
 Reads data/raw/<task> (videos, meta), data/clouds/<task>, data/trajectories/<task> and, when
-present, data/tactile_forces/<task>. Artifact data/dataset/<task>.zarr (layout in
+present, data/tactile_forces/<task>; the labels' rotation mode is tasks.<task>.rotation. Artifact data/dataset/<task>.zarr (layout in
 ocra_train/dataset.py); metrics/dataset/<task>.json: episodes, episodes_train/val, frames,
 replaced_steps (trajectory steps bridged) and, with truth, label_pos_err_mm_max_median / _max.
 """
@@ -18,7 +18,7 @@ import typer
 from pipeline import store
 from pipeline.config import ParamsError, load_section
 from pipeline.formats import FormatError, list_episodes
-from pipeline.tasks import metrics_path, raw_dir, stage_dir
+from pipeline.tasks import metrics_path, raw_dir, stage_dir, task_spec
 
 STAGE = "dataset"
 
@@ -28,22 +28,24 @@ def dataset_path(task: str) -> Path:
 
 
 def run(task: str, raw: Path, clouds: Path, trajectories: Path, tactile_forces: Path | None, out: Path,
-        params=None) -> dict:
-    """Build (or keep, when inputs and params are unchanged) the dataset of one task."""
+        params=None, rotation: str | None = None) -> dict:
+    """Build (or keep, when inputs and params are unchanged) the dataset of one task; its labels'
+    rotation mode is the task's spec's (``rotation``, else params.yaml's tasks.<task>.rotation)."""
     from ocra_train.dataset import build_dataset, episode_sources
 
     params = params if params is not None else load_section(STAGE)
+    rotation = rotation if rotation is not None else task_spec(task).rotation
     tactile = Path(tactile_forces) if tactile_forces is not None and Path(tactile_forces).is_dir() else None
     sources = episode_sources(list_episodes(raw), Path(clouds), Path(trajectories), tactile)
     inputs = {"raw": raw, "clouds": clouds, "trajectories": trajectories}
     if tactile is not None:
         inputs["tactile_forces"] = tactile
-    # the task's effective rotation mode is named beside the params (they hold every task's)
-    manifest = store.make_manifest(STAGE, {"dataset": params, "rotation": params.rotation_for(task)}, inputs)
+    # the task's rotation mode (its spec's) is named beside the params
+    manifest = store.make_manifest(STAGE, {"dataset": params, "rotation": rotation}, inputs)
     if store.is_fresh(out, manifest) and "summary" in (store.read_manifest(out) or {}):
         return store.read_manifest(out)["summary"]
     store.clean_stale_temporaries(Path(out).parent)
-    return build_dataset(sources, out, params, task, manifest=manifest)
+    return build_dataset(sources, out, params, task, manifest=manifest, rotation=rotation)
 
 
 def main(task: str = typer.Option(..., help="task name from params.yaml")) -> None:

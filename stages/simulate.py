@@ -1,6 +1,7 @@
 """DVC stage `simulate` (foreach task): fill data/raw/<task>/ with the task's raw episodes.
 
-A simulated task (`tasks.<name>.source: sim`) renders its demonstrations; a recorded task
+A simulated task (`tasks.<name>.source: sim`) renders its demonstrations in its world
+(sim/tasks/<world>.py, `tasks.<name>.world`, default the task's name); a recorded task
 (`source: /path/to/recordings/<name>`) is validated and imported as hard links (a copy where
 links can't cross file systems), so every later stage reads data/raw/<task> either way.
 """
@@ -27,7 +28,8 @@ def simulate_task(task: str, out: Path, workers: int | None = None) -> None:
     cfg = load_section("simulate")
     with store.atomic_path(out) as tmp:
         tmp.mkdir(parents=True)
-        generate_task(task, spec.episodes, spec.seed, tmp, cfg, workers=workers, hooks=sensor_hooks())
+        generate_task(task, spec.episodes, spec.seed, tmp, cfg, workers=workers, hooks=sensor_hooks(),
+                      world=spec.world_name(task))
         os.replace(tmp / task, tmp.with_name(tmp.name + ".task"))
         tmp.rmdir()
         os.replace(tmp.with_name(tmp.name + ".task"), tmp)

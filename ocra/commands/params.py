@@ -17,10 +17,21 @@ def check(path: Path = typer.Option(Path("params.yaml"), "--params", help="param
 
     try:
         sections = validate_all(path)
-    except ParamsError as e:
+        _check_task_worlds(path)
+    except (ParamsError, ValueError) as e:
         Console(stderr=True).print(f"[red]error[/] {e}", soft_wrap=True, highlight=False)
         raise typer.Exit(2) from None
     Console().print(f"[green]{path}: valid[/] (sections: {', '.join(sections)})")
+
+
+def _check_task_worlds(path: Path) -> None:
+    """Each simulated task's world exists and its spec's prompts are the world's."""
+    from pipeline.tasks import load_tasks
+    from sim.tasks import world_for
+
+    for task, spec in load_tasks(path).items():
+        if spec.simulated:
+            world_for(task, path)
 
 
 @app.command("defaults")

@@ -26,7 +26,8 @@ def _config(params: Path | None):
 
 @app.command()
 def demos(
-    task: str = typer.Option(..., "--task", "-t", help="Task to simulate: stack | weight_sort."),
+    task: str = typer.Option(..., "--task", "-t", help="Task to simulate: a world in sim/tasks (stack, "
+                             "weight_sort, ...) or a task of params.yaml (its tasks.<task>.world)."),
     episodes: int = typer.Option(10, "--episodes", "-n", min=1, help="Number of episodes."),
     seed: int = typer.Option(0, "--seed", "-s", help="Seed of episode 0; episode i uses seed + i."),
     out: Path = typer.Option(Path("data/raw"), "--out", "-o", help="Output root: writes OUT/<task>/."),
@@ -41,46 +42,46 @@ def demos(
     from rich.table import Table
 
     from pipeline.config import ParamsError
-    from sim.config import TASKS
+    from sim.tasks import world_for
 
     console = Console()
-    if task not in TASKS:
-        raise typer.BadParameter(f"unknown task {task!r}; choose one of {', '.join(TASKS)}",
-                                 param_hint="--task")
     try:
         cfg, used = _config(params)
+        world = world_for(task, used)
     except ParamsError as e:
         console.print(f"[red]error:[/red] {e}")
         raise typer.Exit(2) from None
+    except ValueError as e:
+        raise typer.BadParameter(str(e), param_hint="--task") from None
     from sim.demos import generate_task, sensor_hooks
 
     console.print(f"[bold]simulating[/bold] {episodes} x {task} (seed {seed}..{seed + episodes - 1}) "
                   f"-> {out / task}  [dim]params: {used or 'defaults'}, "
-                  f"{cfg.fps} fps, {cfg.duration_for(task):g} s, {cfg.width}x{cfg.height}, "
+                  f"{cfg.fps} fps, {cfg.duration_for(task, world.duration_s):g} s, {cfg.width}x{cfg.height}, "
                   f"cameras {', '.join(cfg.cameras)}[/dim]")
     t0 = time.perf_counter()
     results = generate_task(task, episodes, seed=seed, out_root=out, cfg=cfg, workers=workers,
-                            hooks=sensor_hooks(used))
+                            hooks=sensor_hooks(used), world=world.name)
     wall = time.perf_counter() - t0
 
     table = Table(title=f"{task}: {out / task}", show_lines=False)
     table.add_column("episode")
     table.add_column("seed", justify="right")
     table.add_column("frames", justify="right")
-    if task == "weight_sort":
-        table.add_column("cup")
+    extra_keys = sorted({k for r in results for k in r["extra"]})  # the world's, e.g. the weight class
+    for k in extra_keys:
+        table.add_column(k)
     table.add_column("result")
     table.add_column("s", justify="right")
     for r in results:
         row = [r["episode"], str(r["seed"]), str(r["n_frames"])]
-        if task == "weight_sort":
-            row.append(str(r["weight_class"]))
+        row += [str(r["extra"].get(k, "")) for k in extra_keys]
         row += ["[green]on target[/green]" if r["success"] else "[red]missed[/red]", f"{r['seconds']:.1f}"]
         table.add_row(*row)
     console.print(table)
     ok = sum(r["success"] for r in results)
     colour = "green" if ok == len(results) else "yellow"
-    console.print(f"[{colour}]{ok}/{len(results)} demonstrations put the cup on its target[/{colour}] "
+    console.print(f"[{colour}]{ok}/{len(results)} demonstrations ended on target[/{colour}] "
                   f"in {wall:.1f} s ({wall / len(results):.1f} s per episode wall-clock)")
 
 

@@ -309,7 +309,7 @@ def test_realsense_missing_device_and_missing_serial_are_named():
 
 
 def test_registry_explains_sim_and_unknown_names():
-    with pytest.raises(HardwareError, match="simulated robot environment"):
+    with pytest.raises(HardwareError, match="wraps a simulated world: pass world="):
         make_adapter("robot", "sim", DeployParams())
     with pytest.raises(HardwareError, match="no adapter named 'ur5'.*fairino"):
         make_adapter("robot", "ur5", DeployParams())

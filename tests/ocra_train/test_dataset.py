@@ -99,20 +99,19 @@ def test_rotation_none_keeps_the_first_orientation_and_the_label_error_is_measur
 
     dirs = write_synthetic_artifacts(tmp_path, "toy", episodes=2, n_frames=12)
     sources = episode_sources(list_episodes(dirs["raw"]), dirs["clouds"], dirs["trajectories"], dirs["tactile_forces"])
-    params = DatasetParams(image_size=32, n_points=64, n_scene_points=96, rotation={"default": "registered", "toy": "none"})
+    params = DatasetParams(image_size=32, n_points=64, n_scene_points=96)
     states = {}
-    for mode, task in (("registered", "other"), ("none", "toy")):  # the task picks the mode
+    for mode in ("registered", "none"):  # the task's spec picks the mode (tasks.<task>.rotation)
         out = tmp_path / f"{mode}.zarr"
-        build_dataset(sources, out, params, task)
+        build_dataset(sources, out, params, "toy", rotation=mode)
         group, attrs = open_dataset(out)
         assert attrs["rotation"] == mode
         states[mode] = group[f"data/{STATE}"][...]
     assert np.ptp(states["registered"][:, 3:], axis=0).max() > 1e-3  # the synthetic object turns
     assert np.ptp(states["none"][:, 3:], axis=0).max() < 1e-6  # ... unless rotation is "none"
     np.testing.assert_allclose(states["none"][:, :3], states["registered"][:, :3], atol=1e-6)
-    assert params.rotation_for("toy") == "none" and params.rotation_for("other") == "registered"
-    with pytest.raises(ValueError, match="rotation.toy"):
-        DatasetParams(rotation={"default": "registered", "toy": "tilted"})
+    with pytest.raises(ValueError, match="rotation must be one of registered, none"):
+        build_dataset(sources, tmp_path / "bad.zarr", params, "toy", rotation="tilted")
     # the label error: worst distance between the labelled and the true displacement from frame 0
     truth = np.tile(np.eye(4), (3, 1, 1))
     truth[:, 0, 3] = [0.0, 0.01, 0.02]

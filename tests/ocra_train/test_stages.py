@@ -23,7 +23,8 @@ def chain(tmp_path_factory):
     dirs = write_synthetic_artifacts(root, "toy", episodes=4, n_frames=16)
     ds = root / "data" / "dataset" / "toy.zarr"
     params = DatasetParams(image_size=32, n_points=64, n_scene_points=96)
-    summary = dataset_stage.run("toy", dirs["raw"], dirs["clouds"], dirs["trajectories"], dirs["tactile_forces"], ds, params)
+    summary = dataset_stage.run("toy", dirs["raw"], dirs["clouds"], dirs["trajectories"], dirs["tactile_forces"], ds, params,
+                              rotation="registered")
     enc = write_tiny_tactile_encoder(root / "tactile_encoder")
     train = tiny_train_params(steps=10, variants={"default": ["ours", "dp_rgb"]})
     metrics_file = root / "metrics" / "train" / "toy.json"
@@ -38,7 +39,8 @@ def test_dataset_stage_summary_and_cache(chain):
     assert isinstance(summary.pop("replaced_steps"), int)
     assert summary == {"episodes": 4, "episodes_train": 3, "episodes_val": 1, "frames": 64, "has_tactile": True}
     mtime = (ds / "zarr.json").stat().st_mtime_ns
-    again = dataset_stage.run("toy", dirs["raw"], dirs["clouds"], dirs["trajectories"], dirs["tactile_forces"], ds, params)
+    again = dataset_stage.run("toy", dirs["raw"], dirs["clouds"], dirs["trajectories"], dirs["tactile_forces"], ds, params,
+                              rotation="registered")
     assert {k: v for k, v in again.items() if k != "replaced_steps"} == summary and (ds / "zarr.json").stat().st_mtime_ns == mtime  # unchanged inputs: kept
 
 

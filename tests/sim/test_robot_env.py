@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from sim.config import SimConfig
-from sim.robot_env import SimCamera, SimGripper, SimRobot, SimTactile, RobotWorld, truth_success
+from deploy.hardware.sim import SimCamera, SimGripper, SimRobot, SimTactile
+from sim.robot_env import RobotWorld, truth_success
 
 SEED = 100_000
 

@@ -13,6 +13,7 @@ from pipeline.geometry.se3 import inverse
 from pipeline.store import read_zarr
 from pipeline.validate import validate
 from pipeline.video import read_video
+from sim.tasks import load_world
 from sim.contacts import pad_forces_to_world
 
 G = 9.81
@@ -43,7 +44,7 @@ def test_layout_and_shapes(sim_episodes):
         assert [e.episode_id for e in eps] == [f"{i:06d}" for i in range(n_eps)]
         for ep in eps:
             meta = read_meta(ep.dir)
-            T = cfg.n_frames(task)
+            T = cfg.n_frames(task, load_world(task).duration_s)
             assert (meta.task, meta.source, meta.n_frames, meta.fps) == (task, "sim", T, cfg.fps)
             assert meta.prompts.manipulated == "red cup" and list(meta.prompts.context) == context
             raw = json.loads((ep.dir / "meta.json").read_text())

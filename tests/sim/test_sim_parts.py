@@ -14,7 +14,10 @@ from typer.testing import CliRunner
 from pipeline.config import ParamsError, load_section
 from pipeline.formats import TactilePad
 from sim.config import CameraPose, SensorDepthConfig, SimConfig, load_sim_config
-from sim.scenes import DISTRACTOR_COLOURS, TASKS, build_scene, scene_xml
+from sim.scenes import DISTRACTOR_COLOURS, build_scene, scene_xml
+from sim.tasks import known_worlds, load_world
+
+TASKS = ("stack", "weight_sort")
 from sim.sensor_depth import degrade_depth, occlusion_mask
 
 
@@ -29,7 +32,8 @@ def test_empty_section_gives_defaults(tmp_path: Path):
     assert (cfg.fps, cfg.width, cfg.height, cfg.fast_render) == (20, 224, 224, True)
     assert (cfg.video.crf, cfg.video.pix_fmt) == (16, "yuv444p")
     assert cfg.substeps * cfg.timestep * cfg.fps == pytest.approx(1.0)
-    assert 4.0 <= cfg.duration_for("stack") <= 5.0 and 4.0 <= cfg.duration_for("weight_sort") <= 5.0
+    # no duration given: each world's own
+    assert [cfg.duration_for(t, load_world(t).duration_s) for t in TASKS] == [4.5, 5.0]
 
 
 def test_default_cameras_form_a_parallel_20cm_stereo_pair():
@@ -53,7 +57,7 @@ def test_params_values_and_errors(tmp_path: Path):
         "  sensor_depth: {enabled: false}\n"
         "  demonstrator: {speed_scale: [1.0, 1.1], tremor_mm: [0.5, 0.5]}\n")
     cfg = load_sim_config(p)
-    assert cfg.fps == 10 and cfg.duration_for("stack") == 3.0 and cfg.n_frames("stack") == 30
+    assert cfg.fps == 10 and cfg.duration_for("stack", 4.5) == 3.0 and cfg.n_frames("stack", 4.5) == 30
     assert list(cfg.cameras) == ["top"] and cfg.cameras["top"] == CameraPose((0, -0.3, 0.8), (0, 0, 0), 60.0)
     assert cfg.sensor_depth.enabled is False and cfg.demonstrator.speed_scale == (1.0, 1.1)
     p.write_text("simulate:\n  sensor_depht: {}\n")
@@ -131,8 +135,9 @@ def test_gripper_is_swappable_and_robot_is_built():
     assert robot.gripper.kind == "robot" and "robot_pad_left" in robot.xml and "demo_hand" not in robot.xml
     with pytest.raises(ValueError, match="unknown gripper"):
         build_scene("stack", np.random.default_rng(0), SimConfig(), gripper="claw")
-    with pytest.raises(ValueError, match="unknown sim task"):
+    with pytest.raises(ValueError, match="unknown task world 'juggle'.*stack, weight_sort"):
         build_scene("juggle", np.random.default_rng(0), SimConfig())
+    assert set(TASKS) <= set(known_worlds())
 
 
 def test_demonstrator_pads_grip_settings():

@@ -1,0 +1,156 @@
+"""Task worlds: the simulator side of a task (its scene, demonstrator script, prompts, default
+duration and truth judge), one module per world, found by name.
+
+``load_world(name)`` imports ``sim.tasks.<name>`` or, for a dotted name (``my_pkg.my_world``),
+that module, so a world can live outside this package. ``tasks.<task>.world`` in params.yaml
+names it (default: the task's own name, ``pipeline.tasks.TaskSpec.world_name``).
+
+A world module defines (see sim/tasks/stack.py, and docs/own-task.md for a walk-through):
+
+    PROMPTS: Prompts            what the detector is told: the manipulated object and the context
+    DURATION_S: float           default episode length (simulate.duration_s.<task> overrides it)
+    def scene(rng, cfg, variant) -> sim.scenes.Layout
+                                the task objects, their MJCF, the target and the clutter keep-out;
+                                every random draw from ``rng``
+    def judge(trial: sim.judge.Trial) -> dict
+                                {outcome: success | process_failure | outcome_failure, reason, ...}
+
+and optionally
+
+    demonstrator                a script factory (default sim.pick_carry_place.PickCarryPlace)
+    def outcome(scene, object_poses) -> dict
+                                whether the final poses fulfil the task ({"success": bool, ...});
+                                default sim.judge.resting_on (the object upright on its target)
+    def episode_variant(n) -> str | None
+                                the scene variant of episode n / trial seed n (default None)
+    MOVABLE_CONTEXT: tuple[str, ...]
+                                context objects the task is meant to move (not collisions)
+    ASSETS: str                 extra MJCF <asset> entries (textures, materials) the scene uses
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from dataclasses import dataclass
+from functools import lru_cache
+from types import ModuleType
+from typing import Any
+
+from pipeline.formats import Prompts
+
+REQUIRED = ("PROMPTS", "DURATION_S", "scene", "judge")
+
+
+@dataclass(frozen=True)
+class World:
+    """A loaded task world: the module's entries with their defaults filled in."""
+
+    name: str
+    module: ModuleType
+    prompts: Prompts
+    duration_s: float
+    movable_context: tuple[str, ...]
+    assets: str
+
+    def scene(self, rng, cfg, variant):
+        return self.module.scene(rng, cfg, variant)
+
+    def judge(self, trial) -> dict[str, Any]:
+        return self.module.judge(trial)
+
+    def outcome(self, scene, object_poses) -> dict[str, Any]:
+        fn = getattr(self.module, "outcome", None)
+        if fn is None:
+            from sim.judge import resting_on
+
+            return resting_on(scene, object_poses)
+        return fn(scene, object_poses)
+
+    def episode_variant(self, n: int) -> str | None:
+        fn = getattr(self.module, "episode_variant", None)
+        return None if fn is None else fn(int(n))
+
+    def demonstrator(self, *args, **kwargs):
+        factory = getattr(self.module, "demonstrator", None)
+        if factory is None:
+            from sim.pick_carry_place import PickCarryPlace as factory
+        return factory(*args, **kwargs)
+
+
+def known_worlds() -> list[str]:
+    """The worlds in this package (a dotted module path names any other)."""
+    return sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
+
+
+@lru_cache(maxsize=None)
+def load_world(name: str) -> World:
+    """The world module ``sim.tasks.<name>``, or the module at dotted path ``name``."""
+    module_name = name if "." in name else f"{__name__}.{name}"
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as e:
+        if e.name != module_name and not module_name.startswith(f"{e.name}."):
+            raise  # the world module exists but imports something missing
+        raise ValueError(f"unknown task world {name!r}: no module {module_name} (worlds in sim/tasks: "
+                         f"{', '.join(known_worlds())}; or give tasks.<task>.world as a dotted "
+                         f"module path)") from None
+    missing = [k for k in REQUIRED if not hasattr(module, k)]
+    if missing:
+        raise ValueError(f"task world {name!r} ({module.__file__}) lacks {', '.join(missing)} "
+                         f"(a world defines {', '.join(REQUIRED)}; see sim/tasks/__init__.py)")
+    prompts = module.PROMPTS
+    if not isinstance(prompts, Prompts) or not prompts.manipulated:
+        raise ValueError(f"task world {name!r}: PROMPTS must be a pipeline.formats.Prompts naming the "
+                         f"manipulated object, got {prompts!r}")
+    duration = float(module.DURATION_S)
+    if not duration > 0:
+        raise ValueError(f"task world {name!r}: DURATION_S must be positive, got {duration}")
+    movable = tuple(getattr(module, "MOVABLE_CONTEXT", ()))
+    unknown = [m for m in movable if m not in prompts.context]
+    if unknown:
+        raise ValueError(f"task world {name!r}: MOVABLE_CONTEXT names {unknown}, which are not context "
+                         f"prompts ({list(prompts.context)})")
+    return World(name, module, prompts, duration, movable, str(getattr(module, "ASSETS", "")))
+
+
+def _spec(task: str, params_path=None):
+    """``tasks.<task>`` of params.yaml, or None when there is no params.yaml or no such task."""
+    from pipeline.config import load_section
+    from pipeline.config import params_path as resolve
+    from pipeline.tasks import TaskSpec  # noqa: F401  (registers the tasks section's type)
+
+    if not resolve(params_path).is_file():
+        return None
+    return (load_section("tasks", params_path) or {}).get(task)
+
+
+def world_name(task: str, params_path=None) -> str:
+    """The world of ``task``: ``tasks.<task>.world`` when params.yaml defines the task, else the
+    task's own name (a bare call, e.g. ``RobotWorld("stack", seed)`` in a test)."""
+    spec = _spec(task, params_path)
+    return task if spec is None else spec.world_name(task)
+
+
+def check_spec(task: str, spec, world: World) -> None:
+    """The spec's prompts (when given) must be the world's: the detector is told what the
+    scene holds."""
+    if spec is None or spec.prompts is None:
+        return
+    given = spec.prompts.to_prompts()
+    if (given.manipulated, tuple(given.context)) != (world.prompts.manipulated, tuple(world.prompts.context)):
+        raise ValueError(
+            f"params.yaml: tasks.{task}.prompts {{manipulated: {given.manipulated!r}, context: "
+            f"{list(given.context)}}} disagree with world {world.name!r}'s "
+            f"{{manipulated: {world.prompts.manipulated!r}, context: {list(world.prompts.context)}}}: "
+            f"make them equal, or leave tasks.{task}.prompts out to use the world's")
+
+
+def world_for(task: str, params_path=None, world: str | None = None) -> World:
+    """The loaded world of ``task`` (``world`` names it explicitly; else params.yaml's
+    ``tasks.<task>.world``, else the task's name), its spec's prompts checked against it."""
+    spec = _spec(task, params_path)
+    name = world or (task if spec is None else spec.world_name(task))
+    loaded = load_world(name)
+    check_spec(task, spec, loaded)
+    return loaded

@@ -1,0 +1,57 @@
+"""Stack: a red plastic cup is carried onto a brown cardboard box.
+
+Prompts: "red cup", context ["brown box"]. The cup starts left or right of the box (drawn per
+scene) with the open fingers' reach clear of it; the demonstrator is the shared
+pick-carry-place script (sim/pick_carry_place.py); success is the cup upright on the box's top,
+released (sim/judge.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pipeline.formats import Prompts
+from sim.judge import Trial, judge_pick_place
+from sim.scenes import (CUP_HALF_HEIGHT, CUP_MASS_EMPTY, CUP_RADIUS, Layout, Occupancy, SceneObject, box_xml,
+                        cup_xml, sight_keepout)
+
+PROMPTS = Prompts("red cup", ("brown box",))
+DURATION_S = 4.5
+
+BOX_HALF = (0.055, 0.05, 0.04)  # 110 x 100 x 80 mm
+BOX_MASS = 0.4
+CUP_INERTIA_SCALE = 1.6  # an empty thin-walled cup (sim.scenes.cup_xml)
+
+
+def scene(rng: np.random.Generator, cfg, variant: str | None = None) -> Layout:
+    if variant is not None:
+        raise ValueError(f"stack has no scene variants, got {variant!r}")
+    side = 1.0 if rng.random() < 0.5 else -1.0  # cup on the left (side=1) or the right
+    for _ in range(500):
+        mid, dx = rng.uniform(-0.025, 0.025), rng.uniform(0.14, 0.21)
+        cx, cy = mid - side * dx / 2, rng.uniform(-0.10, 0.06)
+        bx, by = mid + side * dx / 2, rng.uniform(-0.06, 0.08)
+        byaw = rng.uniform(-0.5, 0.5)
+        occ = Occupancy()
+        occ.add(("rect", bx, by, BOX_HALF[0], BOX_HALF[1], byaw))
+        # the open fingers reach ~58 mm from the cup axis: keep 75 mm to the box
+        if occ.free(("circle", cx, cy, 0.0), margin=0.075):
+            break
+    else:  # pragma: no cover - the ranges above always admit layouts
+        raise RuntimeError("stack: no collision-free layout found")
+    cup = SceneObject("red cup", "cup", 1, "manipulated",
+                      {"type": "cylinder", "radius": CUP_RADIUS, "half_height": CUP_HALF_HEIGHT},
+                      CUP_MASS_EMPTY, (cx, cy, CUP_HALF_HEIGHT), rng.uniform(-math.pi, math.pi))
+    box = SceneObject("brown box", "box", 2, "context",
+                      {"type": "box", "half_extents": list(BOX_HALF)}, BOX_MASS, (bx, by, BOX_HALF[2]), byaw)
+    keepout = [("circle", cx, cy, 0.10), ("rect", bx, by, BOX_HALF[0] + 0.05, BOX_HALF[1] + 0.05, byaw),
+               ("rect", (cx + bx) / 2, (cy + by) / 2, abs(bx - cx) / 2, 0.06, 0.0),
+               sight_keepout(cx, cy, 0.08), sight_keepout(bx, by, 0.11)]
+    xml = cup_xml(cup, CUP_INERTIA_SCALE) + box_xml(box, "mat_box", tape=True)
+    return Layout([cup, box], "brown box", keepout, xml)
+
+
+def judge(trial: Trial) -> dict:
+    return judge_pick_place(trial)
