@@ -299,7 +299,8 @@ train:
   ema_power: 0.75
   ema_max_decay: 0.9999
   checkpoint_every: 250
-  # Stack: mirrored windows (ocra_train/augment.py; 10 of its 12 demos carry the cup leftwards).
+  # Stack: mirrored windows for every variant alike (clouds, images with the cameras swapped, pads
+  # swapped; ocra_train/augment.py; 10 of its 12 demos carry the cup leftwards).
   # Not Weight Sort: its trays sit on fixed sides
   mirror_x: {default: 0.0, stack: 0.5}
   log_every: 25

@@ -85,7 +85,9 @@ class PolicyParams:
     n_points: int = 128  # points the cloud encoder sees per frame (random subset of the dataset's);
     # the per-point MLP dominates training cost on CPU: 256 points cost ~1.5x per step
     feature_dim: int = 64  # per-modality feature size (cloud, tactile, RGB per camera, state)
-    rgb_width: int = 8  # ResNet-18 stage widths are rgb_width * (1, 2, 4, 8); 64 is torchvision's
+    # ResNet-18 stage widths are rgb_width * (1, 2, 4, 8); 64 is the recipe's (torchvision's), too
+    # slow to train on 2 cores (docs/policy.md: ~59 s a step against 1.2 s at 8)
+    rgb_width: int = 8
     rgb_crop: int = 76  # random crop in training, centre crop at inference (Diffusion Policy)
     # Diffusion Policy uses (256, 512, 1024) on GPUs; (32, 64, 128) keeps 10 DDIM steps + the tactile
     # ViT under 50 ms on 2 cores and a variant's training within minutes
@@ -146,7 +148,7 @@ class TrainParams:
     workers: int | None = None
     # fraction of training windows reflected through the world's x = 0 plane, per task name
     # ("default" for the others); 0 = off. Only for x-symmetric tasks (ocra_train.augment);
-    # RGB variants always train unmirrored
+    # every variant alike (images flipped with the cameras swapped, the pads swapped)
     mirror_x: dict[str, float] = field(default_factory=lambda: {"default": 0.0})
     # variants to train, per task name ("default" for the others); names from VARIANTS
     variants: dict[str, list[str]] = field(

@@ -89,7 +89,8 @@ class DiffusionPolicy(nn.Module):
                 return build()
 
         if c.obs == "rgb":
-            self.rgb_encoder = seeded(1, lambda: RGBEncoder(D, c.rgb_width))
+            # one encoder per camera (Diffusion Policy's recipe: a view is not another view)
+            self.rgb_encoders = seeded(1, lambda: nn.ModuleDict({cam: RGBEncoder(D, c.rgb_width) for cam in c.cameras}))
             visual_dim = D * len(c.cameras)
         else:
             self.cloud_encoder = seeded(2, lambda: PointCloudEncoder(4 if c.obs == "object_cloud" else 3, D))
@@ -154,7 +155,7 @@ class DiffusionPolicy(nn.Module):
                 B, S = img.shape[:2]
                 x = img.reshape(B * S, *img.shape[2:]).permute(0, 3, 1, 2).float() / 255.0
                 x = crop_images(x, c.rgb_crop, random=self.training)
-                feats.append(self.rgb_encoder(x).reshape(B, S, -1))
+                feats.append(self.rgb_encoders[cam](x).reshape(B, S, -1))
             visual = torch.cat(feats, dim=-1)
         else:
             key = POINT_CLOUD if c.obs == "object_cloud" else SCENE_CLOUD

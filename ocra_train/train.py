@@ -29,7 +29,7 @@ import torch
 
 from pipeline import store
 from pipeline.progress import progress_bar
-from ocra_train.augment import mirror_x
+from ocra_train.augment import TACTILE_FEATURES_MIRRORED, mirror_camera_pairs, mirror_force_fields, mirror_x
 from ocra_train.checkpoint import EMA_NAME, NORMALIZER_NAME, WEIGHTS_NAME, load_checkpoint, save_checkpoint, save_weights
 from ocra_train.config import PolicyParams, TrainParams, variant_policy
 from ocra_train.configuration import PolicyConfig
@@ -131,8 +131,17 @@ def cache_tactile_features(policy: DiffusionPolicy, data: dict[str, torch.Tensor
 
 
 def mirror_fraction(config: PolicyConfig, train: TrainParams) -> float:
-    """The fraction of this variant's windows mirrored: none for RGB (a flipped view is no camera's)."""
-    return 0.0 if config.obs == "rgb" else train.mirror_for(config.task)
+    """The fraction of this variant's windows mirrored (ocra_train.augment): alike for every variant."""
+    return train.mirror_for(config.task)
+
+
+# What a mirrored run's images and touch get (ocra_train.augment); part of the run hash of the
+# variants it concerns, so a change re-trains them: 2 = images flipped with the cameras swapped,
+# pads swapped with their rows reversed and shear_y negated (1: images and touch as recorded)
+MIRROR_INPUTS_VERSION = 2
+# the RGB encoder's recipe (ocra_train/models/rgb_encoder.py): 2 = one encoder per camera with a
+# linear keypoint head (Diffusion Policy's), 1 = one shared encoder with an MLP head
+RGB_ENCODER_VERSION = 2
 
 
 def run_hash(config: PolicyConfig, train: TrainParams, dataset_path: Path, encoder: Path | None = None) -> str:
@@ -144,9 +153,25 @@ def run_hash(config: PolicyConfig, train: TrainParams, dataset_path: Path, encod
     if mirror > 0:  # only this run's own fraction: a run without it keeps its hash
         tp["mirror_x"] = mirror
     key = {"config": config.to_dict(), "train": tp, "dataset": store.hash_path(dataset_path)}
+    if mirror > 0 and (config.obs == "rgb" or config.uses_tactile):
+        key["mirror_inputs"] = MIRROR_INPUTS_VERSION
+    if config.obs == "rgb":
+        key["rgb_encoder"] = RGB_ENCODER_VERSION
     if config.tactile == "pretrained" and encoder is not None:
         key["encoder"] = store.hash_path(Path(encoder))
     return store.hash_params(key)
+
+
+def camera_mirror_pairs(config: PolicyConfig, mirror: float, rig) -> dict[str, str] | None:
+    """The cameras' mirror twins for a mirrored RGB variant (the task's rig: raw/<task>/rig.json)."""
+    if mirror <= 0 or config.obs != "rgb":
+        return None
+    if rig is None:
+        from pipeline.formats import read_rig
+        from pipeline.tasks import raw_dir
+
+        rig = read_rig(raw_dir(config.task))
+    return mirror_camera_pairs(rig, config.cameras)
 
 
 def _batch_rows(n_windows: int, batch_size: int, seed: int, step: int) -> torch.Tensor:
@@ -177,8 +202,10 @@ def train_variant(
     train: TrainParams,
     task: str,
     variant: str,
+    rig=None,
 ) -> dict:
-    """Train `variant` (a name in ocra_train.config.VARIANTS); returns summary.json's content."""
+    """Train `variant` (a name in ocra_train.config.VARIANTS); returns summary.json's content.
+    `rig`: the task's rig, for mirroring an RGB variant's cameras (default: raw/<task>/rig.json)."""
     dataset_path, out_dir = Path(dataset_path), Path(out_dir)
     torch.set_num_threads(train.threads or os.cpu_count() or 1)
     t_start, cpu_start = time.perf_counter(), time.process_time()
@@ -192,15 +219,20 @@ def train_variant(
     keys = [*config.input_keys, ACTION]
     ds_train = PolicyDataset(dataset_path, "train", keys, config.horizon, config.n_obs_steps, config.n_action_steps)
     ds_val = PolicyDataset(dataset_path, "val", keys, config.horizon, config.n_obs_steps, config.n_action_steps, share=ds_train)
+    mirror = mirror_fraction(config, train)
+    camera_pairs = camera_mirror_pairs(config, mirror, rig)
     extra: dict[str, torch.Tensor] = {}
     if config.uses_tactile and not config.tactile_finetune:
         # both splits index the same global frames, so one cache serves both
         feats = cache_tactile_features(policy, ds_train.data)
         extra = {TACTILE_FEATURES: feats}
+        if mirror > 0:  # and of the mirrored fields, for the mirrored windows
+            mirrored = {TACTILE: mirror_force_fields(ds_train.data[TACTILE])}
+            extra[TACTILE_FEATURES_MIRRORED] = cache_tactile_features(policy, mirrored)
         for ds in (ds_train, ds_val):
             ds.obs_keys = [k for k in ds.obs_keys if k != TACTILE]
         ds_train.data.pop(TACTILE)  # shared by both splits
-    mirror = mirror_fraction(config, train)
+    val_extra = {k: v for k, v in extra.items() if k != TACTILE_FEATURES_MIRRORED}
     params = [p for p in policy.parameters() if p.requires_grad]
     # ResFiLM's alpha starts at 0 and grows only once gamma/beta have found a useful direction
     # (a saddle at 0); a larger step for this one scalar lets touch in within a short CPU run
@@ -226,7 +258,8 @@ def train_variant(
                 g["lr"] = train.lr * g["lr_scale"] * lr_factor(step, train.warmup_steps, train.steps)
             batch = ds_train.batch(_batch_rows(len(ds_train), train.batch_size, train.seed, step), extra)
             if mirror > 0:
-                batch = mirror_x(batch, torch.rand(len(batch[ACTION])) < mirror)
+                batch = mirror_x(batch, torch.rand(len(batch[ACTION])) < mirror, camera_pairs)
+            batch.pop(TACTILE_FEATURES_MIRRORED, None)
             loss = policy.compute_loss(batch)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -239,7 +272,7 @@ def train_variant(
                 state["train_loss"].append([done_steps, float(np.mean(window_losses))])
                 window_losses = []
             if done_steps % train.val_every == 0 or done_steps == train.steps:
-                vl = validation_loss(ema.model, ds_val, extra, train.seed)
+                vl = validation_loss(ema.model, ds_val, val_extra, train.seed)
                 if vl is not None:
                     state["val_loss"].append([done_steps, vl])
             if done_steps % train.checkpoint_every == 0 and done_steps < train.steps:

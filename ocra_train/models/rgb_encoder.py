@@ -1,12 +1,17 @@
-"""ResNet-18-shaped RGB encoder with GroupNorm, randomly initialised, for the DP (RGB) baseline.
+"""The DP (RGB) baseline's image encoder: Diffusion Policy's recipe, with a width parameter.
 
-Written here because torchvision is not usable next to the CPU torch build (FACTS.md). The
-layout is torchvision's resnet18 (7x7 stem, max-pool, four stages of two BasicBlocks) with
-BatchNorm replaced by GroupNorm, as Diffusion Policy does for training from scratch (batch
-statistics and EMA weights do not mix). `width` scales every stage: 64 is ResNet-18 itself;
-the default 8 costs ~1/64 of the compute so the baseline trains in the same CPU budget.
-A spatial soft-argmax head (Diffusion Policy / robomimic) keeps where things are in the
-image instead of averaging it away.
+The recipe (Chi et al. 2023, via robomimic): a ResNet-18 trunk trained from scratch with every
+BatchNorm replaced by GroupNorm (channels / 16 groups; batch statistics and EMA weights do not
+mix), its global average pool and classifier replaced by a spatial softmax (32 learned
+keypoints, their expected image positions) and one linear layer to the feature size; one
+encoder per camera (the policy builds a ModuleDict); random crops in training (84 -> 76 px),
+centre crops at inference (`crop_images`). Written here because torchvision is not usable next
+to the CPU torch build (FACTS.md). The layout is torchvision's resnet18: 7x7 stride-2 stem,
+max-pool, four stages of two BasicBlocks.
+
+`width` scales every stage's channels to width * (1, 2, 4, 8): 64 is ResNet-18 itself, the
+recipe. `policy.rgb_width` defaults to 8 (1/64 of the convolutions' compute) because the full
+width does not train in the CPU budget: docs/policy.md has the measured step times.
 """
 
 from __future__ import annotations
@@ -58,7 +63,7 @@ class SpatialSoftmax(nn.Module):
 class RGBEncoder(nn.Module):
     """(B, 3, H, W) float in [0, 1] -> (B, out_dim)."""
 
-    def __init__(self, out_dim: int = 64, width: int = 16, keypoints: int = 32) -> None:
+    def __init__(self, out_dim: int = 64, width: int = 64, keypoints: int = 32) -> None:
         super().__init__()
         w = (width, 2 * width, 4 * width, 8 * width)
         self.stem = nn.Sequential(nn.Conv2d(3, w[0], 7, 2, 3, bias=False), _gn(w[0]), nn.ReLU(), nn.MaxPool2d(3, 2, 1))
@@ -68,7 +73,7 @@ class RGBEncoder(nn.Module):
             c = cw
         self.stages = nn.Sequential(*stages)
         self.pool = SpatialSoftmax(c, keypoints)
-        self.head = nn.Sequential(nn.Linear(2 * keypoints, out_dim), nn.ReLU(), nn.Linear(out_dim, out_dim))
+        self.head = nn.Linear(2 * keypoints, out_dim)  # robomimic's: keypoints -> features, linear
         self.out_dim = out_dim
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:

@@ -45,6 +45,31 @@ def test_rgb_encoder_shape_and_crop():
     assert torch.equal(centre, img[:, :, 2:30, 2:30])
 
 
+def test_rgb_encoder_at_full_width_is_the_recipes_resnet18_trunk():
+    """width 64: torchvision's resnet18 without its pool and classifier has 11,176,512 weights
+    (GroupNorm has BatchNorm's affine parameters); every norm is a GroupNorm of channels / 16."""
+    enc = RGBEncoder(out_dim=64, width=64)
+    trunk = sum(p.numel() for m in (enc.stem, enc.stages) for p in m.parameters())
+    assert trunk == 11_176_512
+    norms = [m for m in enc.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm | torch.nn.GroupNorm)]
+    assert norms and all(isinstance(m, torch.nn.GroupNorm) and m.num_groups == m.num_channels // 16 for m in norms)
+    assert isinstance(enc.head, torch.nn.Linear) and enc.pool.conv.out_channels == 32  # 32 keypoints -> linear
+    assert enc(torch.rand(1, 3, 76, 76)).shape == (1, 64)
+
+
+def test_rgb_policy_has_one_encoder_per_camera():
+    from ocra_train.configuration import PolicyConfig
+    from ocra_train.policy import DiffusionPolicy
+
+    cfg = PolicyConfig(obs="rgb", tactile="none", cameras=("cam0", "cam1"), feature_dim=16, rgb_width=4,
+                       unet_dims=(16, 32), horizon=8, n_action_steps=4)
+    policy = DiffusionPolicy(cfg, normalizer=None)
+    assert set(policy.rgb_encoders) == {"cam0", "cam1"}
+    assert policy.rgb_encoders["cam0"] is not policy.rgb_encoders["cam1"]
+    w0, w1 = (policy.rgb_encoders[c].stem[0].weight for c in ("cam0", "cam1"))
+    assert not torch.equal(w0, w1)  # separately initialised
+
+
 def test_tactile_encoder_both_pads():
     torch.manual_seed(0)
     enc = TactileEncoder(tiny_vit_config(), out_dim=16, n_pads=2, cell_mm=0.4, trainable=False)
