@@ -13,13 +13,14 @@ TORCH_PIP_OPTS ?=
 export MUJOCO_GL ?= egl
 export PYTHONHASHSEED := 0
 
-.PHONY: demo test sysdeps install bench clean-data help lock
+.PHONY: demo test sysdeps install bench clean-data help lock check-lerobot
 
 help:
 	@echo "make demo   run the default pipeline on simulated demonstrations (installs what is missing)"
 	@echo "make test   run the test suite (installs what is missing)"
 	@echo "make bench  run every benchmark and write bench/*.json"
 	@echo "make lock   rewrite requirements.lock from the installed environment"
+	@echo "make check-lerobot  load the LeRobot export of every task with LeRobot 0.4.4 and compare"
 
 sysdeps:
 	@missing=""; for p in $(SYS_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -61,3 +62,38 @@ lock: install
 
 clean-data:
 	rm -rf data metrics reports models
+
+# ---------------------------------------------------------------- LeRobot round trip (docs/lerobot.md)
+# lerobot 0.4.4 (the last release for Python 3.11) pins torch < 2.11, so it gets its own venv,
+# installed with its own pins: pip takes torch 2.10.0 from PyPI (a CUDA build, ~4 GB with its
+# nvidia-* wheels; it runs on the CPU). Its video decoder, torchcodec, loads FFmpeg's shared
+# libraries from the system (Debian's `ffmpeg` package brings them).
+# LEROBOT_DATA: the artifacts root to check (DATA/dataset, DATA/tactile_forces, DATA/raw, and
+# DATA/lerobot/<task> when DVC's export_lerobot stage made it; else it is exported here first).
+LEROBOT_VENV  := .venv-lerobot
+LEROBOT_STAMP := $(LEROBOT_VENV)/.lerobot-installed
+LEROBOT_DATA  ?= data
+LEROBOT_OUT   ?= build/lerobot-check
+LEROBOT_TASKS ?= $(shell $(BIN)/python -c "from pipeline.tasks import load_tasks; print(' '.join(load_tasks()))" 2>/dev/null)
+
+$(LEROBOT_STAMP):
+	@ldconfig -p | grep -q 'libavcodec\.so\.' || { \
+	  if [ "$$(id -u)" = 0 ]; then (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq ffmpeg) >/dev/null || exit 1; \
+	  else echo "LeRobot's video decoder needs FFmpeg's libraries; run:  sudo apt-get install -y ffmpeg"; exit 1; fi; }
+	@test -x $(LEROBOT_VENV)/bin/python || $(PYTHON) -m venv $(LEROBOT_VENV)
+	$(LEROBOT_VENV)/bin/python -m pip install -q lerobot==0.4.4
+	@touch $(LEROBOT_STAMP)
+
+check-lerobot: install $(LEROBOT_STAMP)
+	@test -n "$(LEROBOT_TASKS)" || { echo "no tasks in params.yaml"; exit 1; }
+	@mkdir -p $(LEROBOT_OUT); status=0; \
+	for t in $(LEROBOT_TASKS); do \
+	  src=$(LEROBOT_DATA)/lerobot/$$t; \
+	  if [ ! -f $$src/meta/info.json ]; then src=$(LEROBOT_OUT)/$$t; \
+	    $(BIN)/ocra export lerobot $(LEROBOT_DATA)/raw/$$t --data $(LEROBOT_DATA) --out $$src || exit 1; fi; \
+	  rm -rf $(LEROBOT_OUT)/$$t.frames; \
+	  $(LEROBOT_VENV)/bin/python tools/lerobot_roundtrip.py load $$src $(LEROBOT_OUT)/$$t.frames || exit 1; \
+	  $(BIN)/python tools/lerobot_roundtrip.py compare $(LEROBOT_DATA)/dataset/$$t.zarr \
+	    $(LEROBOT_DATA)/tactile_forces/$$t $(LEROBOT_OUT)/$$t.frames > $(LEROBOT_OUT)/$$t.txt || status=1; \
+	  grep -v ' equal$$' $(LEROBOT_OUT)/$$t.txt | sed "s/^/$$t /"; \
+	done; exit $$status

@@ -239,6 +239,25 @@ stages:
       outs:
         - models/${key}/frozen
 
+  export_lerobot:
+    foreach: ${tasks}
+    do:
+      cmd: python -m stages.export_lerobot --task ${key}
+      deps:
+        - data/raw/${key}
+        - data/dataset/${key}.zarr
+        - data/tactile_forces/${key}
+        - stages/export_lerobot.py
+        - ocra_train/lerobot_export.py
+        - pipeline/lerobot.py
+      params:
+        - export_lerobot
+      outs:
+        - data/lerobot/${key}
+      metrics:
+        - metrics/export/${key}.json:
+            cache: false
+
   evaluate:
     foreach: ${tasks}
     do:

@@ -313,6 +313,8 @@ train:
     stack: [ours, dp_rgb, dp_wo_oc]
     weight_sort: [ours, ours_wo_tactile]
 export: {use_ema: true}
+# the LeRobot v3.0 export of each task's dataset (docs/lerobot.md)
+export_lerobot: {robot_type: ocra_object_centric, scene_cloud: false}
 deploy:
   rate_hz: 10.0
   horizon: {execute_steps: null, playback_speed: 0.5, replan_lead_steps: 1}

@@ -37,6 +37,7 @@ def _register_optional() -> None:
         ("ocra.commands.tactile", "tactile"),
         ("ocra.commands.train", "train"),
         ("ocra.commands.deploy", "deploy"),
+        ("ocra.commands.export", "export"),
     ]
     for module, name in groups:
         try:

@@ -33,6 +33,7 @@ SECTION_MODULES: list[str] = [
     "pipeline.registration.config",
     "pipeline.tactile.config",
     "ocra_train.config",
+    "ocra_train.lerobot_export",
     "deploy.config",
     "pipeline.calibration.config",
     "pipeline.recording.config",

@@ -1,4 +1,6 @@
 """`ocra show cloud PATH --frame K --out F`: one frame's point cloud as a PLY file and a PNG.
+`ocra show episode TASK_DIR EPISODE --out F.rrd` and `ocra show trial VARIANT_DIR INDEX --out F.rrd`:
+Rerun recordings (ocra/rerun_view.py; needs the `viz` extra).
 
 PATH is a clouds artifact (<ep>.zarr from the clouds stage or `ocra perceive`) or a raw
 episode folder; for an episode the artifact in data/clouds/<task>/ is used when it exists,
@@ -12,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
-app = typer.Typer(help="Pictures of what the pipeline made (point clouds).", no_args_is_help=True)
+app = typer.Typer(help="Pictures of what the pipeline made (point clouds, Rerun recordings).", no_args_is_help=True)
 
 
 def _outputs(out: Path | None, default_stem: str) -> tuple[Path, Path]:
@@ -102,3 +104,48 @@ def cloud(
     write_ply(ply, pts, colors=cols, labels=labels)
     render_png(png, pts, cols, title=f"{path} frame {frame}: {what} cloud, {len(pts)} points")
     console.print(f"[green]wrote[/green] {ply} and {png} ({len(pts)} points)")
+
+
+def _report_recording(out: Path, summary: dict, what: str) -> None:
+    from rich.console import Console
+
+    console = Console()
+    console.print(f"[green]wrote[/green] {out} ({summary['bytes'] / 2**20:.1f} MB, {what}); open it with `rerun {out}`")
+    console.print("entities: " + ", ".join(summary["entities"]), soft_wrap=True, highlight=False)
+    if summary.get("missing"):
+        console.print(f"[yellow]not shown (no artifact yet):[/yellow] {', '.join(summary['missing'])}")
+
+
+@app.command("episode")
+def episode(
+    task_dir: Path = typer.Argument(..., help="The raw task folder (rig.json + episodes/<id>/)."),
+    episode_id: str = typer.Argument(..., help="Episode id, e.g. 000003."),
+    out: Path = typer.Option(..., "--out", "-o", help="The Rerun recording to write (.rrd)."),
+    data: Path = typer.Option(Path("data"), "--data", help="Artifacts root: DATA/<stage>/<task>/<episode>.zarr."),
+) -> None:
+    """A Rerun recording of one episode: cameras, depth, masks, clouds, trajectory, touch."""
+    from ocra.rerun_view import ViewerMissing, record_episode
+
+    try:
+        summary = record_episode(task_dir, episode_id, out, data)
+    except (ViewerMissing, FileNotFoundError, ValueError) as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(2) from None
+    _report_recording(out, summary, f"{summary['frames']} frames")
+
+
+@app.command("trial")
+def trial(
+    variant_dir: Path = typer.Argument(..., help="A variant's evaluation folder: reports/evaluate/<task>/<variant>/."),
+    index: int = typer.Argument(..., min=0, help="Trial number (trial_XX.mp4)."),
+    out: Path = typer.Option(..., "--out", "-o", help="The Rerun recording to write (.rrd)."),
+) -> None:
+    """A Rerun recording of one closed-loop trial: video, events and (when traced) chunks and grip force."""
+    from ocra.rerun_view import ViewerMissing, record_trial
+
+    try:
+        summary = record_trial(variant_dir, index, out)
+    except (ViewerMissing, FileNotFoundError, ValueError) as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(2) from None
+    _report_recording(out, summary, f"{summary['steps']} steps" + ("" if summary["trace"] else ", no trace recorded"))
