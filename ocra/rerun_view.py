@@ -152,6 +152,17 @@ def _log_tactile(rr, rec, particles, forces) -> list[str]:
     return logged
 
 
+def _pad_names(artifact, key: str, axis: int, fallbacks: list[list[str]]) -> list[str]:
+    """The pads' names: the artifact's own `pads` attribute, else the first fallback of the right length."""
+    if artifact is None:
+        return []
+    n = artifact[0][key].shape[axis]
+    for names in [list(artifact[1].get("pads", [])), *fallbacks]:
+        if len(names) == n:
+            return names
+    return [f"pad{i}" for i in range(n)]
+
+
 def record_episode(task_dir: Path, episode_id: str, out: Path, data: Path = Path("data")) -> dict:
     """Write the episode's recording to `out`; returns {entities, frames, missing, bytes}."""
     task_dir, data = Path(task_dir), Path(data)
@@ -179,11 +190,10 @@ def record_episode(task_dir: Path, episode_id: str, out: Path, data: Path = Path
                                 rig.camera_names, names)
         entities += _log_clouds_and_trajectory(rr, rec, clouds[0] if clouds else None,
                                                traj[0]["poses"] if traj else None, names)
-        entities += _log_tactile(
-            rr, rec,
-            (tac_raw[0]["frames"], list(tac_raw[1].get("pads", []))) if tac_raw else None,
-            (tac_forces[0]["force_field"], tac_forces[0]["totals"], list(tac_forces[1].get("pads", [])))
-            if tac_forces else None)
+        raw_pads = _pad_names(tac_raw, "frames", 0, [list(rig.tactile_pads)])
+        force_pads = _pad_names(tac_forces, "force_field", 0, [raw_pads, list(rig.tactile_pads)])
+        entities += _log_tactile(rr, rec, (tac_raw[0]["frames"], raw_pads) if tac_raw else None,
+                                 (tac_forces[0]["force_field"], tac_forces[0]["totals"], force_pads) if tac_forces else None)
     finally:
         rec.flush()
         rec.disconnect()
