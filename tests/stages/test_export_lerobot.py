@@ -22,7 +22,7 @@ def task(tmp_path_factory):
     dirs = write_synthetic_artifacts(root, "toy", episodes=3, n_frames=12)
     ds = root / "data" / "dataset" / "toy.zarr"
     dataset_stage.run("toy", dirs["raw"], dirs["clouds"], dirs["trajectories"], dirs["tactile_forces"], ds,
-                      DatasetParams(image_size=32, n_points=64, n_scene_points=96))
+                      DatasetParams(image_size=32, n_points=64, n_scene_points=96), rotation="registered")
     out = root / "data" / "lerobot" / "toy"
     metrics = export_lerobot.run(dirs["raw"], ds, dirs["tactile_forces"], out, ExportLeRobotParams())
     return root, dirs, ds, out, metrics
