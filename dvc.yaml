@@ -125,7 +125,10 @@ stages:
       - data/tactile_corpus
       - stages/tactile_pretrain.py
       - ocra_train/tactile_pretrain.py
-      - ocra_train/models/tactile_vit.py
+      - ocra_train/checkpoint.py
+      - ocra_policy/models/tactile_vit.py
+      - ocra_policy/weights.py
+      - pipeline/tactile/config.py
     params:
       - tactile_pretrain
     outs:

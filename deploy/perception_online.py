@@ -153,6 +153,18 @@ class OnlineTactile:
         return np.asarray(self.force_model.predict(cells), np.float32).reshape(3, h, w)
 
 
+def force_model_or_none(params_path=None):
+    """The trained tactile force model named by params.yaml's `tactile_forces` section, or None
+    when it is missing or unreadable (the runner then falls back to the gripper's own sensing)."""
+    from pipeline.config import ParamsError, load_section
+    from pipeline.tactile.force_model import load_force_model
+
+    try:
+        return load_force_model(load_section("tactile_forces", params_path))
+    except (FileNotFoundError, OSError, ValueError, ParamsError):
+        return None
+
+
 def field_totals(field: np.ndarray) -> tuple[float, float]:
     """(normal, |shear|) totals of one pad's (3, h, w) force field."""
     return float(field[0].sum()), float(np.hypot(field[1].sum(), field[2].sum()))

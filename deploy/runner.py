@@ -73,14 +73,14 @@ class TrialResult:
 
 def load_frozen(path) -> Any:
     """The frozen export (config.json + safetensors) through the policy's loader, nothing else."""
-    from ocra_train.modeling import load_policy
+    from ocra_policy.load import load_policy
 
     return load_policy(path)
 
 
 def takes_touch(policy) -> bool:
     """Whether the policy's inputs include tactile (then it gets touch at run time, else none)."""
-    from ocra_train.observation import TACTILE
+    from ocra_policy.observation import TACTILE
 
     return TACTILE in policy.config.input_keys
 
@@ -162,7 +162,7 @@ class Runner:
         return self._T_world_object0
 
     def observation_step(self, obs) -> dict[str, np.ndarray]:
-        from ocra_train.observation import POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, image_key
+        from ocra_policy.observation import POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, image_key
         from pipeline.actions import pose_to_state
 
         fr = obs["frame"]

@@ -34,7 +34,7 @@ from collections.abc import Mapping
 import numpy as np
 import torch
 
-from ocra_train.observation import ACTION, IMAGE_PREFIX, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, TACTILE_FEATURES
+from ocra_policy.observation import ACTION, IMAGE_PREFIX, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, TACTILE_FEATURES
 
 # cached frozen-ViT features of the mirrored force fields, in place of TACTILE_FEATURES for
 # mirrored windows (training only; mirror_x consumes it)

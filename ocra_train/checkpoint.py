@@ -1,6 +1,6 @@
-"""Saving and loading model weights as safetensors (never pickles), and training checkpoints.
+"""Training checkpoints (model, EMA and optimiser tensors as safetensors, never pickles).
 
-A training checkpoint is a folder: model / EMA / optimiser tensors in safetensors files and a
+The weight files themselves are ocra_policy.weights'. A training checkpoint is a folder: model / EMA / optimiser tensors in safetensors files and a
 state.json (step, losses, wall time, and the hash of everything that determines training).
 A run resumes only from a checkpoint with the same hash, so changing a parameter never
 continues an incompatible run. Written atomically: a kill mid-save keeps the previous one.
@@ -15,43 +15,7 @@ import torch
 from torch import nn
 
 from pipeline import store
-
-WEIGHTS_NAME = "model.safetensors"
-EMA_NAME = "ema.safetensors"
-NORMALIZER_NAME = "normalizer.safetensors"
-
-
-def save_weights(module: nn.Module, path: str | Path, metadata: dict[str, str] | None = None) -> Path:
-    from safetensors.torch import save_file
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    state = {k: v.detach().contiguous().clone() for k, v in module.state_dict().items()}
-    with store.atomic_path(path) as tmp:
-        save_file(state, str(tmp), metadata=metadata or {})
-    return path
-
-
-def load_weights(module: nn.Module, path: str | Path) -> None:
-    """Strict load of a safetensors state dict (safetensors.torch.load_file: no code runs)."""
-    from safetensors.torch import load_file
-
-    path = Path(path)
-    if path.suffix != ".safetensors":
-        raise ValueError(f"{path}: only .safetensors weights are loaded (pickled checkpoints are refused)")
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: missing weights")
-    try:
-        state = load_file(str(path))
-    except Exception as e:  # safetensors raises its own error types for malformed headers
-        raise ValueError(f"{path}: not a safetensors file ({e}); pickled checkpoints are refused") from None
-    try:
-        missing, unexpected = module.load_state_dict(state, strict=False)
-    except RuntimeError as e:  # shape mismatches
-        raise ValueError(f"{path}: weights do not match the model built from config.json: {str(e)[:300]}") from None
-    if missing or unexpected:
-        raise ValueError(f"{path}: weights do not match the model: missing {missing[:5]}, unexpected {unexpected[:5]}")
-
+from ocra_policy.weights import EMA_NAME, WEIGHTS_NAME, load_weights
 
 OPTIMIZER_NAME = "optimizer.safetensors"
 

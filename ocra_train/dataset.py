@@ -44,8 +44,8 @@ from pipeline.tasks import ROTATION_MODES
 from pipeline.video import read_video
 from pipeline.actions import actions_from_poses, pose_to_state, state_to_pose
 from ocra_train.config import DatasetParams
-from ocra_train.normalize import compute_stats
-from ocra_train.observation import ACTION, MOTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, image_key, resize_rgb
+from ocra_policy.normalize import compute_stats
+from ocra_policy.observation import ACTION, MOTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, image_key, resize_rgb
 
 DATASET_SCHEMA = "ocra.dataset/1"
 STATS_KEYS = (ACTION, STATE, POINT_CLOUD, SCENE_CLOUD, MOTION)

@@ -19,8 +19,8 @@ import torch
 
 from pipeline.geometry.se3 import rot6d_to_matrix, rotation_distance_deg
 from pipeline.actions import FORCE, ROTATION, TRANSLATION
-from ocra_train.observation import ACTION
-from ocra_train.policy import DiffusionPolicy
+from ocra_policy.observation import ACTION
+from ocra_policy.policy import DiffusionPolicy
 from ocra_train.windows import PolicyDataset
 
 

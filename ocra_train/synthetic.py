@@ -121,7 +121,7 @@ def write_synthetic_artifacts(
 
 
 def tiny_vit_config():
-    from ocra_train.models.tactile_vit import TactileViTConfig
+    from ocra_policy.models.tactile_vit import TactileViTConfig
 
     return TactileViTConfig(image_size=16, patch_size=8, embed_dim=32, depth=1, num_heads=2,
                             decoder_dim=16, decoder_depth=1, decoder_heads=2)
@@ -131,7 +131,7 @@ def write_tiny_tactile_encoder(directory: str | Path, seed: int = 123) -> Path:
     """A randomly initialised tiny TactileViT checkpoint standing in for the pretrained one."""
     import torch
 
-    from ocra_train.models.tactile_vit import TactileViT
+    from ocra_policy.models.tactile_vit import TactileViT
 
     torch.manual_seed(seed)
     return TactileViT(tiny_vit_config()).save_pretrained(directory)

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from ocra_train.checkpoint import load_optimizer_state, save_optimizer_state
-from ocra_train.models.tactile_vit import TactileViT, TactileViTConfig, frozen_features, tactile_input
+from ocra_policy.models.tactile_vit import TactileViT, TactileViTConfig, frozen_features, tactile_input
 
 
 def load_corpus(path: str | Path) -> dict:

@@ -30,12 +30,13 @@ import torch
 from pipeline import store
 from pipeline.progress import progress_bar
 from ocra_train.augment import TACTILE_FEATURES_MIRRORED, mirror_camera_pairs, mirror_force_fields, mirror_x
-from ocra_train.checkpoint import EMA_NAME, NORMALIZER_NAME, WEIGHTS_NAME, load_checkpoint, save_checkpoint, save_weights
+from ocra_train.checkpoint import load_checkpoint, save_checkpoint
+from ocra_policy.weights import EMA_NAME, NORMALIZER_NAME, WEIGHTS_NAME, save_weights
 from ocra_train.config import PolicyParams, TrainParams, variant_policy
-from ocra_train.configuration import PolicyConfig
-from ocra_train.normalize import Normalizer
-from ocra_train.observation import ACTION, MOTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, TACTILE_FEATURES, TACTILE_TOTALS
-from ocra_train.policy import DiffusionPolicy
+from ocra_policy.config import PolicyConfig
+from ocra_policy.normalize import Normalizer
+from ocra_policy.observation import ACTION, MOTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, TACTILE_FEATURES, TACTILE_TOTALS
+from ocra_policy.policy import DiffusionPolicy
 from ocra_train.windows import PolicyDataset, open_dataset, read_stats, tactile_totals_stats
 
 SUMMARY_NAME = "summary.json"
@@ -44,7 +45,7 @@ NORMALIZER_MODES = {ACTION: "min_max", STATE: "min_max", POINT_CLOUD: "min_max",
 
 def policy_config(policy: PolicyParams, dataset_attrs: dict, task: str, variant: str) -> PolicyConfig:
     """The checkpoint's config from the variant's params and what the dataset says about its data."""
-    from ocra_train.models.tactile_vit import TactileViTConfig
+    from ocra_policy.models.tactile_vit import TactileViTConfig
 
     vit: dict = {}
     if policy.tactile != "none":
@@ -87,7 +88,7 @@ def build_policy(config: PolicyConfig, dataset_path: Path, tactile_checkpoint: s
     torch.manual_seed(seed)
     policy = DiffusionPolicy(config, norm)
     if config.uses_tactile:
-        from ocra_train.models.tactile_encoder import load_vit
+        from ocra_policy.models.tactile_encoder import load_vit
 
         policy.tactile_encoder.load_vit_weights(load_vit(config.tactile, tactile_checkpoint, seed=seed))
     return policy
@@ -139,7 +140,7 @@ def mirror_fraction(config: PolicyConfig, train: TrainParams) -> float:
 # variants it concerns, so a change re-trains them: 2 = images flipped with the cameras swapped,
 # pads swapped with their rows reversed and shear_y negated (1: images and touch as recorded)
 MIRROR_INPUTS_VERSION = 2
-# the RGB encoder's recipe (ocra_train/models/rgb_encoder.py): 2 = one encoder per camera with a
+# the RGB encoder's recipe (ocra_policy/models/rgb_encoder.py): 2 = one encoder per camera with a
 # linear keypoint head (Diffusion Policy's), 1 = one shared encoder with an MLP head
 RGB_ENCODER_VERSION = 2
 

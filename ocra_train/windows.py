@@ -17,8 +17,8 @@ import torch
 
 from pipeline import store
 from ocra_train.dataset import DATASET_SCHEMA, STATS_KEYS, DatasetError
-from ocra_train.normalize import STAT_NAMES, compute_stats
-from ocra_train.observation import ACTION, TACTILE
+from ocra_policy.normalize import STAT_NAMES, compute_stats
+from ocra_policy.observation import ACTION, TACTILE
 
 
 def window_indices(

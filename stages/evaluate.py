@@ -91,15 +91,6 @@ def skip_reason(task: str, spec: TaskSpec) -> str | None:
             f"evaluation needs a simulated world; run the policy on the robot (`ocra deploy run --task {task}`)")
 
 
-def _force_model_or_none():
-    try:
-        from pipeline.tactile.force_model import load_force_model
-
-        return load_force_model(load_section("tactile_forces"))
-    except (FileNotFoundError, OSError, ValueError, ParamsError):
-        return None
-
-
 class SimClock:
     def __init__(self, world) -> None:
         self.world = world
@@ -220,11 +211,12 @@ def _cached(key, load):
 
 def run_trial_job(job: TrialJob) -> dict:
     """One trial in a worker process (module-level so the process pool can pickle it)."""
+    from deploy.perception_online import force_model_or_none
     from deploy.runner import load_frozen, takes_touch
 
     policy = _cached(("policy", str(job.model_dir)), lambda: load_frozen(job.model_dir))
     # a policy without tactile input gets no touch: no force model to load for it
-    force_model = _cached("force_model", _force_model_or_none) if takes_touch(policy) else None
+    force_model = _cached("force_model", force_model_or_none) if takes_touch(policy) else None
     t = run_trial(job.task, policy, job.seed, job.params, job.deploy_params, job.sim_cfg, force_model,
                   job.video_path, job.spec)
     print(f"{job.task}/{job.variant} trial {job.index:02d} (seed {job.seed}): {t['outcome']} - {t['reason']} "

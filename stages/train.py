@@ -41,9 +41,9 @@ def plots_dir(task: str) -> Path:
 
 def evaluate_variant(run_dir: Path, dataset: Path, stride: int) -> dict:
     """Offline errors of the run's EMA weights, cached in the run folder per (run, stride)."""
-    from ocra_train.checkpoint import EMA_NAME
+    from ocra_policy.weights import EMA_NAME
     from ocra_train.evaluate import evaluate_policy
-    from ocra_train.export import load_policy
+    from ocra_policy.load import load_policy
 
     summary = json.loads((run_dir / "summary.json").read_text())
     key = store.hash_params({"run": summary["run_hash"], "stride": stride})

@@ -14,7 +14,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 DVC = Path(sys.executable).with_name("dvc")
 COPY = ["pyproject.toml", "params.yaml", "dvc.yaml", ".dvc", ".dvcignore", ".gitignore",
-        "pipeline", "stages", "sim", "ocra", "ocra_train", "deploy"]
+        "pipeline", "stages", "sim", "ocra", "ocra_policy", "ocra_train", "deploy"]
 
 
 def _run(cmd: list[str], cwd: Path) -> subprocess.CompletedProcess:

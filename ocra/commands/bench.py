@@ -1,7 +1,7 @@
 """`ocra bench NAME [--json FILE]`: measure a performance target and print its figures.
 
 Each benchmark is a function returning a flat dict of numbers; it is looked up lazily so a
-benchmark's heavy imports cost nothing until it runs. Later rooms add their entry here.
+benchmark's heavy imports cost nothing until it runs. The benchmarks live in ocra/bench/, one module each.
 """
 
 from __future__ import annotations
@@ -15,11 +15,11 @@ from rich.console import Console
 from rich.table import Table
 
 BENCHES: dict[str, str] = {
-    "sim": "sim.bench:bench_sim",
-    "perception": "stages.bench_perception:bench_perception",
-    "tactile": "pipeline.tactile.bench:bench_tactile",
-    "policy": "ocra_train.bench:bench_policy",
-    "deploy": "deploy.bench:bench_deploy",
+    "sim": "ocra.bench.sim:bench_sim",
+    "perception": "ocra.bench.perception:bench_perception",
+    "tactile": "ocra.bench.tactile:bench_tactile",
+    "policy": "ocra.bench.policy:bench_policy",
+    "deploy": "ocra.bench.deploy:bench_deploy",
 }
 
 

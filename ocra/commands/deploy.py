@@ -35,7 +35,9 @@ def trial(
 
     from deploy.runner import load_frozen, takes_touch
     from pipeline.config import ParamsError, load_section
-    from stages.evaluate import _force_model_or_none, frozen_dir, run_trial, trial_seeds
+    from deploy.perception_online import force_model_or_none
+    from pipeline.tasks import frozen_dir
+    from stages.evaluate import run_trial, trial_seeds
 
     try:
         params = load_section("evaluate")
@@ -45,7 +47,7 @@ def trial(
         policy = load_frozen(frozen_dir(task) / variant)
     except (ParamsError, FileNotFoundError, ValueError) as e:
         _fail(str(e))
-    force_model = _force_model_or_none() if takes_touch(policy) else None  # no touch: none needed
+    force_model = force_model_or_none() if takes_touch(policy) else None  # no touch: none needed
     t = run_trial(task, policy, seed, params, force_model=force_model, video_path=video)
     table = Table(title=f"{task}/{variant}, seed {seed}")
     table.add_column("figure")

@@ -90,7 +90,7 @@ def bench(frames: int = typer.Option(200, "--frames", min=1, help="Frame sets to
     """Measure rendering and physics throughput (two cameras, RGB + depth + segmentation)."""
     from rich.console import Console
 
-    from sim.bench import bench_sim
+    from ocra.bench.sim import bench_sim
 
     r = bench_sim(frames)
     Console().print(

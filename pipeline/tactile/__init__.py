@@ -1,1 +1,1 @@
-"""Tactile processing: DIS displacement fields, force models, metrics and the tactile benchmark."""
+"""Tactile processing: DIS displacement fields, force models and metrics (its benchmark is ocra/bench/tactile.py)."""

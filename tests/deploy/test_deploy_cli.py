@@ -37,7 +37,7 @@ def test_check_names_the_missing_sdk_and_port(tmp_path, monkeypatch):
 
 
 def test_run_refuses_simulated_adapters(tmp_path, monkeypatch):
-    from deploy.bench import write_random_policy
+    from ocra_policy.random_export import write_random_policy
 
     write_random_policy(tmp_path / "policy", unet_dims=(16, 32), feature_dim=32, horizon=8, n_action_steps=4,
                         num_inference_steps=2)
@@ -63,7 +63,7 @@ def _sim_rig(tmp_path: Path) -> Path:
 
 
 def test_one_simulated_trial_from_a_frozen_export(tmp_path, monkeypatch):
-    from deploy.bench import write_random_policy
+    from ocra_policy.random_export import write_random_policy
 
     write_random_policy(tmp_path / "models" / "stack" / "frozen" / "ours", unet_dims=(16, 32), feature_dim=32,
                         horizon=8, n_action_steps=4, num_inference_steps=2)

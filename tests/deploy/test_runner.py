@@ -32,7 +32,7 @@ def _imports(path: Path) -> set[str]:
 def test_runner_code_never_imports_sim_or_names_truth(path):
     mods = _imports(path)
     assert not [m for m in mods if m == "sim" or m.startswith("sim.")], mods
-    assert not [m for m in mods if m.startswith("ocra_train.train") or m.startswith("ocra_train.dataset")]
+    assert not [m for m in mods if m == "ocra_train" or m.startswith("ocra_train.")]
     tree = ast.parse(path.read_text())
     names = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} | \
         {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)}
@@ -44,7 +44,7 @@ def test_runner_code_never_imports_sim_or_names_truth(path):
 
 
 def test_importing_the_runner_loads_no_simulator():
-    code = ("import sys, deploy.runner, deploy.perception_online, deploy.bench; "
+    code = ("import sys, deploy.runner, deploy.perception_online, ocra.bench.deploy; "
             "bad = [m for m in sys.modules if m == 'sim' or m.startswith('sim.') or m == 'mujoco']; "
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
@@ -71,7 +71,7 @@ class ScriptedPolicy:
     """Stands in for a frozen export: lift 1 cm per step for 6 steps, lower, then release."""
 
     def __init__(self) -> None:
-        from ocra_train.configuration import PolicyConfig
+        from ocra_policy.config import PolicyConfig
 
         self.config = PolicyConfig(tactile="none", n_obs_steps=2, horizon=8, n_action_steps=4)
         self.calls = 0
@@ -101,7 +101,7 @@ class TactileScripted(ScriptedPolicy):
 
     def __init__(self) -> None:
         super().__init__()
-        from ocra_train.configuration import PolicyConfig
+        from ocra_policy.config import PolicyConfig
 
         self.config = PolicyConfig(tactile="scratch", n_obs_steps=2, horizon=8, n_action_steps=4)
 
@@ -359,7 +359,7 @@ class OraclePolicy:
     lower onto it, let go (only the observation window: clouds + state)."""
 
     def __init__(self, target_label=2, n_action_steps=8, carry_z=0.16, speed=0.012):
-        from ocra_train.configuration import PolicyConfig
+        from ocra_policy.config import PolicyConfig
 
         self.config = PolicyConfig(tactile="none", n_obs_steps=2, horizon=16, n_action_steps=n_action_steps)
         self.label, self.carry_z, self.v = target_label, carry_z, speed

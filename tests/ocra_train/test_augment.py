@@ -4,7 +4,7 @@ import torch
 
 from ocra_train.augment import TACTILE_FEATURES_MIRRORED, mirror_camera_pairs, mirror_force_fields, mirror_x
 from ocra_train.config import TrainParams
-from ocra_train.observation import ACTION, POINT_CLOUD, STATE, TACTILE, TACTILE_FEATURES, image_key
+from ocra_policy.observation import ACTION, POINT_CLOUD, STATE, TACTILE, TACTILE_FEATURES, image_key
 from pipeline.actions import actions_from_poses, pose_to_state
 from pipeline.geometry.se3 import make_T, so3_exp
 
@@ -56,7 +56,7 @@ def test_mirror_fraction_is_validated_per_task():
 
 
 def test_mirror_fraction_per_variant_and_in_the_run_hash(tmp_path):
-    from ocra_train.configuration import PolicyConfig
+    from ocra_policy.config import PolicyConfig
     from ocra_train.train import mirror_fraction, run_hash
 
     (tmp_path / "data.bin").write_bytes(b"x")

@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from ocra_train.dataset import split_episodes
-from ocra_train.normalize import compute_stats
-from ocra_train.observation import ACTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, image_key
+from ocra_policy.normalize import compute_stats
+from ocra_policy.observation import ACTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, image_key
 from ocra_train.synthetic import build_synthetic_dataset
 from ocra_train.windows import PolicyDataset, open_dataset, read_stats, window_indices
 from pipeline import store

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import torch
 
-from ocra_train.models.fusion import ConcatFusion, ResFiLMFusion, make_fusion
-from ocra_train.models.point_encoder import PointCloudEncoder
-from ocra_train.models.rgb_encoder import RGBEncoder, crop_images
-from ocra_train.models.tactile_encoder import TactileEncoder
-from ocra_train.models.unet1d import ConditionalUnet1D
+from ocra_policy.models.fusion import ConcatFusion, ResFiLMFusion, make_fusion
+from ocra_policy.models.point_encoder import PointCloudEncoder
+from ocra_policy.models.rgb_encoder import RGBEncoder, crop_images
+from ocra_policy.models.tactile_encoder import TactileEncoder
+from ocra_policy.models.unet1d import ConditionalUnet1D
 from ocra_train.synthetic import tiny_vit_config
 
 torch.set_num_threads(1)
@@ -58,8 +58,8 @@ def test_rgb_encoder_at_full_width_is_the_recipes_resnet18_trunk():
 
 
 def test_rgb_policy_has_one_encoder_per_camera():
-    from ocra_train.configuration import PolicyConfig
-    from ocra_train.policy import DiffusionPolicy
+    from ocra_policy.config import PolicyConfig
+    from ocra_policy.policy import DiffusionPolicy
 
     cfg = PolicyConfig(obs="rgb", tactile="none", cameras=("cam0", "cam1"), feature_dim=16, rgb_width=4,
                        unet_dims=(16, 32), horizon=8, n_action_steps=4)

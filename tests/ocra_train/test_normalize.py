@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ocra_train.normalize import Normalizer, compute_stats
+from ocra_policy.normalize import Normalizer, compute_stats
 
 
 def _norm():

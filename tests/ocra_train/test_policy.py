@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from ocra_train.config import VARIANTS, variant_policy
-from ocra_train.observation import ACTION, TACTILE, TACTILE_FEATURES, TACTILE_TOTALS
+from ocra_policy.observation import ACTION, TACTILE, TACTILE_FEATURES, TACTILE_TOTALS
 from ocra_train.synthetic import build_synthetic_dataset, tiny_policy_params, write_tiny_tactile_encoder
 from ocra_train.train import build_policy, cache_tactile_features, policy_config
 from ocra_train.windows import PolicyDataset, open_dataset
@@ -127,7 +127,7 @@ def test_prediction_type_sample(setup):
 
 
 def test_policy_config_round_trip(setup):
-    from ocra_train.configuration import PolicyConfig
+    from ocra_policy.config import PolicyConfig
 
     policy, _ = _make(setup)
     c = policy.config
@@ -140,7 +140,7 @@ def test_policy_config_round_trip(setup):
 
 def test_observed_motion_matches_the_relative_action_layout():
     from pipeline.actions import actions_from_poses, pose_to_state
-    from ocra_train.policy import observed_motion
+    from ocra_policy.policy import observed_motion
     from pipeline.geometry.se3 import make_T, so3_exp
 
     rng = np.random.default_rng(0)

@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import torch  # noqa: E402
 
-from ocra_train.models.tactile_vit import TactileViT, TactileViTConfig, tactile_input  # noqa: E402
+from ocra_policy.models.tactile_vit import TactileViT, TactileViTConfig, tactile_input  # noqa: E402
 
 torch.set_num_threads(1)
 TINY = TactileViTConfig(embed_dim=32, depth=2, num_heads=2, decoder_dim=16, decoder_depth=1, decoder_heads=2)

@@ -15,7 +15,7 @@ import torch
 from safetensors.torch import load_file
 
 from ocra_train.export import export_policy, load_policy
-from ocra_train.observation import ACTION
+from ocra_policy.observation import ACTION
 from ocra_train.synthetic import build_synthetic_dataset, tiny_policy_params, tiny_train_params, write_tiny_tactile_encoder
 from ocra_train.train import train_variant
 from ocra_train.windows import PolicyDataset

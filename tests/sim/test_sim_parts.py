@@ -248,7 +248,7 @@ def test_cli_demos_writes_task_folder(tmp_path: Path):
 
 
 def test_bench_reports_throughput():
-    from sim.bench import bench_sim
+    from ocra.bench.sim import bench_sim
 
     r = bench_sim(frames=6, cfg=SimConfig(width=64, height=64))
     assert {"frames_per_s", "render_ms_per_frame_pair", "physics_steps_per_s"} <= set(r)

@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_evaluate_writes_metrics_videos_and_table(tmp_path, monkeypatch):
     monkeypatch.chdir(ROOT)  # tasks and params from the project's params.yaml
-    from deploy.bench import write_random_policy
+    from ocra_policy.random_export import write_random_policy
     from deploy.config import EvaluateParams
     from pipeline.video import probe_frame_count
     from sim.config import SimConfig
@@ -91,7 +91,7 @@ def test_a_recorded_task_is_reported_as_skipped(tmp_path, monkeypatch):
 
 def test_parallel_trials_give_the_same_results_as_sequential_ones(tmp_path, monkeypatch):
     monkeypatch.chdir(ROOT)
-    from deploy.bench import write_random_policy
+    from ocra_policy.random_export import write_random_policy
     from deploy.config import EvaluateParams
     from sim.config import SimConfig
     from stages.evaluate import run

@@ -2,7 +2,7 @@
 
 ``bench_sim(frames)`` renders ``frames`` two-camera frame sets (RGB + z-depth + segmentation,
 224x224, fast settings by default) of a stack episode while the scripted demonstrator moves
-the hand, and times physics separately. ``python -m sim.bench`` prints the numbers.
+the hand, and times physics separately. ``python -m ocra.bench.sim`` prints the numbers.
 """
 
 from __future__ import annotations

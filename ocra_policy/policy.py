@@ -20,15 +20,15 @@ import torch.nn.functional as F
 from torch import nn
 
 from pipeline.actions import actions_to_poses
-from ocra_train.configuration import PolicyConfig
-from ocra_train.models.fusion import make_fusion
-from ocra_train.models.point_encoder import PointCloudEncoder
-from ocra_train.models.rgb_encoder import RGBEncoder, crop_images
-from ocra_train.models.tactile_encoder import TactileEncoder
-from ocra_train.models.tactile_vit import TactileViTConfig
-from ocra_train.models.unet1d import ConditionalUnet1D
-from ocra_train.normalize import Normalizer
-from ocra_train.observation import (
+from ocra_policy.config import PolicyConfig
+from ocra_policy.models.fusion import make_fusion
+from ocra_policy.models.point_encoder import PointCloudEncoder
+from ocra_policy.models.rgb_encoder import RGBEncoder, crop_images
+from ocra_policy.models.tactile_encoder import TactileEncoder
+from ocra_policy.models.tactile_vit import TactileViTConfig
+from ocra_policy.models.unet1d import ConditionalUnet1D
+from ocra_policy.normalize import Normalizer
+from ocra_policy.observation import (
     ACTION,
     MOTION,
     POINT_CLOUD,

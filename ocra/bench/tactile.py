@@ -6,7 +6,7 @@
 
 Targets: >= 20 pad-frames/s and >= 50 images/s on 2 cores. The particle images are synthetic
 (Gaussian dots moved by a smooth field) so the benchmark needs neither the simulator nor a
-corpus. The MAE figure imports ocra_train lazily: a benchmark, not library code. The default
+corpus. The MAE figure imports the tactile ViT lazily (a benchmark, not library code). The default
 is one thread (one core: the targets are met on one of the two); OCRA_BENCH_THREADS=2 uses both,
 which helps on an idle machine and hurts badly on a shared one (torch's thread pool
 oversubscribed: 28 ms instead of 6 ms per U-Net call measured at load 3).
@@ -81,7 +81,7 @@ def bench_pad_frames(quick: bool = False, threads: int = 2) -> dict:
 def bench_mae(quick: bool = False, threads: int = 2, batch: int = 64) -> dict:
     import torch
 
-    from ocra_train.models.tactile_vit import TactileViT, TactileViTConfig
+    from ocra_policy.models.tactile_vit import TactileViT, TactileViTConfig
 
     torch.set_num_threads(threads)
     torch.manual_seed(0)

@@ -18,42 +18,7 @@ import os
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 FROZEN = Path("models") / "stack" / "frozen" / "ours"
-
-
-def write_random_policy(directory: str | Path, seed: int = 0, **config) -> Path:
-    """A randomly initialised, exported (config.json + safetensors) policy: object cloud + state
-    by default, small sizes through ``config`` (PolicyConfig fields). For tests and timing."""
-    import torch
-
-    from ocra_train.checkpoint import NORMALIZER_NAME, WEIGHTS_NAME, save_weights
-    from ocra_train.configuration import PolicyConfig
-    from ocra_train.normalize import Normalizer, compute_stats
-    from ocra_train.observation import ACTION, MOTION, POINT_CLOUD, SCENE_CLOUD, STATE
-    from ocra_train.policy import DiffusionPolicy
-
-    cfg = PolicyConfig(**{"tactile": "none", "task": "stack", **config})
-    rng = np.random.default_rng(seed)
-    act = rng.normal(0, 0.002, (256, 10))
-    act[:, 3:9] = np.array([1, 0, 0, 0, 1, 0]) + rng.uniform(-0.01, 0.01, (256, 6))
-    act[:, 9] = rng.uniform(4, 8, 256)
-    pts = np.c_[rng.uniform([-0.3, -0.2, 0], [0.3, 0.3, 0.2], (256, 3)), rng.integers(1, 3, (256, 1))]
-    state = np.c_[rng.uniform([-0.3, -0.2, 0], [0.3, 0.3, 0.2], (256, 3)), np.tile([1, 0, 0, 0, 1, 0], (256, 1))]
-    motion = act[:, :9]  # per-step object motion between observations, same layout as the action's pose part
-    stats = {ACTION: compute_stats(act), STATE: compute_stats(state), POINT_CLOUD: compute_stats(pts),
-             SCENE_CLOUD: compute_stats(pts[:, :3]), MOTION: compute_stats(motion)}
-    modes = {ACTION: "min_max", STATE: "min_max", POINT_CLOUD: "min_max", SCENE_CLOUD: "min_max", MOTION: "min_max"}
-    norm = Normalizer.from_stats(stats, modes, {POINT_CLOUD: [3]})
-    torch.manual_seed(seed)
-    policy = DiffusionPolicy(cfg, norm)
-    d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
-    cfg.save(d)
-    save_weights(policy, d / WEIGHTS_NAME)
-    norm.save(d / NORMALIZER_NAME)
-    return d
 
 
 def bench_deploy(quick: bool = False) -> dict:
@@ -61,6 +26,7 @@ def bench_deploy(quick: bool = False) -> dict:
 
     from deploy.config import DeployParams, EvaluateParams
     from deploy.runner import load_frozen
+    from ocra_policy.random_export import write_random_policy
     from stages.evaluate import run_trial
 
     torch.set_num_threads(int(os.environ.get("OCRA_BENCH_THREADS", "1")))
@@ -72,9 +38,9 @@ def bench_deploy(quick: bool = False) -> dict:
                 "randomly initialised default config (object cloud + state, no tactile)"
         force_model = None
         if policy.config.uses_tactile:
-            from stages.evaluate import _force_model_or_none
+            from deploy.perception_online import force_model_or_none
 
-            force_model = _force_model_or_none()
+            force_model = force_model_or_none()
         ev = EvaluateParams(trials=1, max_trial_s=4.0 if quick else 12.0, video=False)
         want, trials = (15 if quick else 60), []
         for i in range(6):  # a random policy may trip a safety stop early: collect enough steps

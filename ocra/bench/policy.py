@@ -22,11 +22,11 @@ def _policy_and_observation(seed: int = 0):
     import torch
 
     from ocra_train.config import PolicyParams
-    from ocra_train.configuration import PolicyConfig
-    from ocra_train.models.tactile_vit import TactileViTConfig
-    from ocra_train.normalize import Normalizer, compute_stats
-    from ocra_train.observation import ACTION, MOTION, POINT_CLOUD, STATE, TACTILE, TACTILE_TOTALS
-    from ocra_train.policy import DiffusionPolicy
+    from ocra_policy.config import PolicyConfig
+    from ocra_policy.models.tactile_vit import TactileViTConfig
+    from ocra_policy.normalize import Normalizer, compute_stats
+    from ocra_policy.observation import ACTION, MOTION, POINT_CLOUD, STATE, TACTILE, TACTILE_TOTALS
+    from ocra_policy.policy import DiffusionPolicy
 
     p = PolicyParams()
     vit = TactileViTConfig()

@@ -24,7 +24,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from ocra_train.models.tactile_vit import TactileViT, TactileViTConfig, tactile_input
+from ocra_policy.models.tactile_vit import TactileViT, TactileViTConfig, tactile_input
 
 
 def load_vit(kind: str, checkpoint: str | Path, seed: int = 0) -> TactileViT:

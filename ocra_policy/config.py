@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.actions import ACTION_DIM, STATE_DIM
-from ocra_train.observation import POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, image_key
+from ocra_policy.observation import POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, image_key
 
 POLICY_SCHEMA = "ocra.policy/1"
 CONFIG_NAME = "config.json"

@@ -1,0 +1,44 @@
+"""A randomly initialised export (config.json + safetensors + normaliser), for smoke runs and tests.
+
+It has the exact layout `load_policy` reads, with plausible normalisation statistics, so the
+deploy loop, `ocra deploy` and the benchmarks run end to end without a trained model.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def write_random_policy(directory: str | Path, seed: int = 0, **config) -> Path:
+    """A randomly initialised, exported (config.json + safetensors) policy: object cloud + state
+    by default, small sizes through ``config`` (PolicyConfig fields). For tests and timing."""
+    import torch
+
+    from ocra_policy.weights import NORMALIZER_NAME, WEIGHTS_NAME, save_weights
+    from ocra_policy.config import PolicyConfig
+    from ocra_policy.normalize import Normalizer, compute_stats
+    from ocra_policy.observation import ACTION, MOTION, POINT_CLOUD, SCENE_CLOUD, STATE
+    from ocra_policy.policy import DiffusionPolicy
+
+    cfg = PolicyConfig(**{"tactile": "none", "task": "stack", **config})
+    rng = np.random.default_rng(seed)
+    act = rng.normal(0, 0.002, (256, 10))
+    act[:, 3:9] = np.array([1, 0, 0, 0, 1, 0]) + rng.uniform(-0.01, 0.01, (256, 6))
+    act[:, 9] = rng.uniform(4, 8, 256)
+    pts = np.c_[rng.uniform([-0.3, -0.2, 0], [0.3, 0.3, 0.2], (256, 3)), rng.integers(1, 3, (256, 1))]
+    state = np.c_[rng.uniform([-0.3, -0.2, 0], [0.3, 0.3, 0.2], (256, 3)), np.tile([1, 0, 0, 0, 1, 0], (256, 1))]
+    motion = act[:, :9]  # per-step object motion between observations, same layout as the action's pose part
+    stats = {ACTION: compute_stats(act), STATE: compute_stats(state), POINT_CLOUD: compute_stats(pts),
+             SCENE_CLOUD: compute_stats(pts[:, :3]), MOTION: compute_stats(motion)}
+    modes = {ACTION: "min_max", STATE: "min_max", POINT_CLOUD: "min_max", SCENE_CLOUD: "min_max", MOTION: "min_max"}
+    norm = Normalizer.from_stats(stats, modes, {POINT_CLOUD: [3]})
+    torch.manual_seed(seed)
+    policy = DiffusionPolicy(cfg, norm)
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    cfg.save(d)
+    save_weights(policy, d / WEIGHTS_NAME)
+    norm.save(d / NORMALIZER_NAME)
+    return d
