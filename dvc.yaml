@@ -195,8 +195,14 @@ stages:
         - stages/dataset.py
         - ocra_train/dataset.py
         - ocra_train/windows.py
+        - ocra_train/config.py
+        - ocra_policy/observation.py
+        - ocra_policy/normalize.py
         - pipeline/actions.py
-        - pipeline/registration/smooth.py
+        - pipeline/formats.py
+        - pipeline/geometry
+        - pipeline/registration
+        - pipeline/video.py
       params:
         - dataset
         - tasks.${key}
@@ -215,7 +221,12 @@ stages:
         - models/tactile_encoder
         - stages/train.py
         - ocra_train
+        - ocra_policy
         - pipeline/actions.py
+        - pipeline/formats.py
+        - pipeline/geometry
+        - pipeline/registration
+        - pipeline/video.py
       params:
         - policy
         - train
@@ -237,6 +248,10 @@ stages:
         - models/${key}/train
         - stages/export.py
         - ocra_train/export.py
+        - ocra_policy
+        - pipeline/actions.py
+        - pipeline/formats.py
+        - pipeline/geometry
       params:
         - export
       outs:
@@ -270,7 +285,16 @@ stages:
         - models/tactile_force
         - stages/evaluate.py
         - deploy
+        - ocra_policy
+        - ocra_train/config.py
         - pipeline/actions.py
+        - pipeline/formats.py
+        - pipeline/geometry
+        - pipeline/video.py
+        - pipeline/depth
+        - pipeline/masks
+        - pipeline/clouds
+        - pipeline/tactile
         - sim
       params:
         - tasks.${key}

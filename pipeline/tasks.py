@@ -129,3 +129,18 @@ def stage_dir(stage: str, task: str) -> Path:
 
 def metrics_path(stage: str, task: str) -> Path:
     return Path("metrics") / stage / f"{task}.json"
+
+
+def dataset_path(task: str) -> Path:
+    """The dataset stage's output for a task (windows of observations and actions)."""
+    return DATA_ROOT / "dataset" / f"{task}.zarr"
+
+
+def train_dir(task: str) -> Path:
+    """The train stage's output: one folder per variant, resumable checkpoints inside."""
+    return Path("models") / task / "train"
+
+
+def frozen_dir(task: str) -> Path:
+    """The export stage's output, what evaluate and deploy load: one folder per variant."""
+    return Path("models") / task / "frozen"

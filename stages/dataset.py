@@ -18,13 +18,9 @@ import typer
 from pipeline import store
 from pipeline.config import ParamsError, load_section
 from pipeline.formats import FormatError, list_episodes
-from pipeline.tasks import metrics_path, raw_dir, stage_dir, task_spec
+from pipeline.tasks import dataset_path, metrics_path, raw_dir, stage_dir, task_spec
 
 STAGE = "dataset"
-
-
-def dataset_path(task: str) -> Path:
-    return Path("data") / STAGE / f"{task}.zarr"
 
 
 def run(task: str, raw: Path, clouds: Path, trajectories: Path, tactile_forces: Path | None, out: Path,

@@ -42,15 +42,11 @@ from ocra_train.config import VARIANT_TITLES
 from pipeline import store
 from pipeline.config import ParamsError, load_section
 from pipeline.stats import wilson_interval
-from pipeline.tasks import TaskSpec, load_tasks, metrics_path, task_spec
+from pipeline.tasks import TaskSpec, frozen_dir, load_tasks, metrics_path, task_spec
 
 STAGE = "evaluate"
 OUTCOMES = ("success", "process_failure", "outcome_failure")
 SERIES = ("step_ms", "step_cpu_ms", "perceive_ms", "policy_ms")  # per step; not written to trials.json
-
-
-def frozen_dir(task: str) -> Path:
-    return Path("models") / task / "frozen"
 
 
 def reports_dir(task: str, folder: str = STAGE) -> Path:

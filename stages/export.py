@@ -16,13 +16,9 @@ import typer
 
 from pipeline import store
 from pipeline.config import ParamsError, load_section
-from stages.train import train_dir
+from pipeline.tasks import frozen_dir, train_dir
 
 STAGE = "export"
-
-
-def frozen_dir(task: str) -> Path:
-    return Path("models") / task / "frozen"
 
 
 def run(task: str, trained: Path, out_dir: Path, params=None, variants: list[str] | None = None) -> list[Path]:

@@ -24,15 +24,10 @@ import typer
 
 from pipeline import store
 from pipeline.config import ParamsError, load_section
-from pipeline.tasks import metrics_path
-from stages.dataset import dataset_path
+from pipeline.tasks import dataset_path, metrics_path, train_dir
 
 STAGE = "train"
 METRIC_KEYS = ("action_trans_err_mm", "action_rot_err_deg", "action_force_err_n", "train_wall_s")
-
-
-def train_dir(task: str) -> Path:
-    return Path("models") / task / "train"
 
 
 def plots_dir(task: str) -> Path:

@@ -17,7 +17,7 @@ def run(
     """Train (or resume) the task's variants on data/dataset/<task>.zarr and print held-out errors."""
     from pipeline.tasks import metrics_path
     from stages import train as stage
-    from stages.dataset import dataset_path
+    from pipeline.tasks import dataset_path
 
     results = stage.run(task, dataset_path(task), stage.train_dir(task), metrics_path("train", task),
                         stage.plots_dir(task), variants=variant or None)
@@ -34,7 +34,7 @@ def run(
 def export(task: str = typer.Argument(..., help="task name from params.yaml")) -> None:
     """Freeze the task's trained variants into models/<task>/frozen/<variant>/."""
     from stages import export as stage
-    from stages.train import train_dir
+    from pipeline.tasks import train_dir
 
     for p in stage.run(task, train_dir(task), stage.frozen_dir(task)):
         Console().print(f"exported {p}")
