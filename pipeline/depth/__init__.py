@@ -12,16 +12,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from pipeline.depth.backends import (
-    DEPTH_BACKENDS,
-    DepthBackend,
-    DepthError,
-    DepthResult,
-    check_depth,
-    check_finite,
-    clip_depth_range,
-    make_depth_backend,
-)
+from pipeline.depth.backends import DEPTH_BACKENDS, make_depth_backend
+from pipeline.depth.base import DepthBackend, DepthError, DepthResult, check_depth, check_finite, clip_depth_range
 from pipeline.depth.config import DepthParams, ScaleParams, StereoParams, VggtParams
 from pipeline.formats import Episode, Rig
 

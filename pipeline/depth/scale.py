@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.depth.backends import DepthError, DepthResult
+from pipeline.depth.base import DepthError, DepthResult
 from pipeline.depth.config import ScaleParams
 from pipeline.formats import Rig
 from pipeline.geometry.se3 import inverse, rotation_distance_deg

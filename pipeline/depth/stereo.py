@@ -21,7 +21,7 @@ import math
 import cv2
 import numpy as np
 
-from pipeline.depth.backends import DepthError, DepthResult, clip_depth_range
+from pipeline.depth.base import DepthError, DepthResult, clip_depth_range
 from pipeline.depth.config import DepthParams
 from pipeline.formats import Rig
 from pipeline.geometry.camera import PinholeCamera, pixel_grid

@@ -23,7 +23,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from pipeline.depth.backends import DepthError, DepthResult
+from pipeline.depth.base import DepthError, DepthResult
 from pipeline.depth.config import DepthParams
 
 VGGT_REPO = "https://github.com/facebookresearch/vggt"

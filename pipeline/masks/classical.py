@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from pipeline.formats import Episode, Prompts, Rig
-from pipeline.masks.backends import MaskResult, label_names, no_object_error
+from pipeline.masks.base import MaskResult, label_names, no_object_error
 from pipeline.masks.config import ClassicalParams, HsvRange, MaskParams
 
 
@@ -152,43 +152,74 @@ def pick_continuation(comps: list[np.ndarray], ref: np.ndarray, near: np.ndarray
     return mask
 
 
-def track(cands: np.ndarray, p: ClassicalParams) -> tuple[np.ndarray, list[int]] | None:
-    """Follow one object through a view. Returns (T, H, W) masks and the lost frames, or None
-    when frame 0 has no candidate at all (the caller names episode, view and prompt)."""
-    T = len(cands)
-    first = components(clean(cands[0], p), p.min_area_px)
-    if not first:
-        return None
-    # the largest blob, plus pieces of the same object cut off by an occluder next to it
-    ref = first[0]
-    near = cv2.dilate(ref.astype(np.uint8), _disk(max(p.search_margin_px, 1))).astype(bool)
-    for comp in first[1:]:
-        if (comp & near).any():
-            ref = ref | comp
-    masks = np.zeros(cands.shape, dtype=bool)
-    masks[0] = ref
-    first_area = last_area = int(ref.sum())
-    lost: list[int] = []
-    missed = 0  # frames since the object was last seen
-    for t in range(1, T):
-        margin = min(p.search_margin_px * (1 + missed), max(p.reacquire_margin_px, p.search_margin_px))
-        near = cv2.dilate(ref.astype(np.uint8), _disk(max(margin, 1))).astype(bool)
-        mask = pick_continuation(components(clean(cands[t], p), p.min_area_px), ref, near, p)
+class ObjectTracker:
+    """One object in one view, one frame per call: the batch tracker (`track`) and the online
+    one (deploy.perception_online) are both this loop.
+
+    `acquire` takes the largest blob clear of the border plus the pieces next to it (an
+    occluder can cut the object in two); `step` keeps the candidate that continues the track
+    and returns None for a frame where the object is lost."""
+
+    def __init__(self, p: ClassicalParams) -> None:
+        self.p = p
+        self.ref: np.ndarray | None = None  # the last good mask
+        self.first_area = self.last_area = 0
+        self.missed = 0  # frames since the object was last seen
+
+    def _near(self, margin: int) -> np.ndarray:
+        return cv2.dilate(self.ref.astype(np.uint8), _disk(max(margin, 1))).astype(bool)
+
+    def acquire(self, cand: np.ndarray) -> np.ndarray | None:
+        """Start the track on a (H, W) candidate; None when it holds no blob at all."""
+        p = self.p
+        comps = components(clean(cand, p), p.min_area_px)
+        if not comps:
+            return None
+        self.ref = comps[0]
+        near = self._near(p.search_margin_px)
+        for comp in comps[1:]:
+            if (comp & near).any():
+                self.ref = self.ref | comp
+        self.first_area = self.last_area = int(self.ref.sum())
+        return self.ref
+
+    def step(self, cand: np.ndarray) -> np.ndarray | None:
+        """The object's mask in the next frame's (H, W) candidate, or None where it is lost."""
+        p = self.p
+        margin = min(p.search_margin_px * (1 + self.missed), max(p.reacquire_margin_px, p.search_margin_px))
+        mask = pick_continuation(components(clean(cand, p), p.min_area_px), self.ref, self._near(margin), p)
         area = int(mask.sum())
-        if area > p.max_growth * last_area:
+        if area > p.max_growth * self.last_area:
             # something of the same colour merged in (hand, neighbour): keep what lies near
             # the object's last extent only
-            mask &= cv2.dilate(ref.astype(np.uint8), _disk(max(p.search_margin_px, 1))).astype(bool)
+            mask &= self._near(p.search_margin_px)
             area = int(mask.sum())
         # after a loss, a blob must look like the object again before it takes the track
         # over: a small same-coloured thing near where it vanished is not it
-        needed = p.reacquire_area_fraction * last_area if missed else p.lost_area_fraction * first_area
+        needed = p.reacquire_area_fraction * self.last_area if self.missed else p.lost_area_fraction * self.first_area
         if area < max(needed, p.min_area_px):
+            self.missed += 1
+            return None
+        self.ref, self.last_area, self.missed = mask, area, 0
+        return mask
+
+
+def track(cands: np.ndarray, p: ClassicalParams) -> tuple[np.ndarray, list[int]] | None:
+    """Follow one object through a view. Returns (T, H, W) masks and the lost frames, or None
+    when frame 0 has no candidate at all (the caller names episode, view and prompt)."""
+    tracker = ObjectTracker(p)
+    first = tracker.acquire(cands[0])
+    if first is None:
+        return None
+    masks = np.zeros(cands.shape, dtype=bool)
+    masks[0] = first
+    lost: list[int] = []
+    for t in range(1, len(cands)):
+        mask = tracker.step(cands[t])
+        if mask is None:
             lost.append(t)
-            missed += 1
-            continue
-        masks[t] = mask
-        ref, last_area, missed = mask, area, 0
+        else:
+            masks[t] = mask
     return masks, lost
 
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.formats import Episode, Prompts, Rig
-from pipeline.masks.backends import MaskError, MaskResult, label_names, no_object_error
+from pipeline.masks.base import MaskError, MaskResult, label_names, no_object_error
 from pipeline.masks.config import GroundedSam2Params, MaskParams
 
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.formats import Episode, Rig
-from pipeline.masks.backends import MaskResult
+from pipeline.masks.base import MaskResult
 
 
 def iou_per_label(pred: np.ndarray, truth: np.ndarray, n_labels: int) -> dict[int, float | None]:

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from pipeline.depth import DepthError, DepthParams, StereoParams, estimate_depth, read_frames
-from pipeline.depth.backends import SensorDepth, TruthDepth, clip_depth_range
+from pipeline.depth.backends import SensorDepth, TruthDepth
+from pipeline.depth.base import clip_depth_range
 from pipeline.depth.metrics import depth_metrics, scale_error_pct
 from pipeline.depth.stereo import StereoDepth, StereoPair
 from pipeline.formats import (TRUTH_SCHEMA, Episode, EpisodeMeta, Prompts, Rig, episode_id,
