@@ -6,9 +6,8 @@
     field = tac.step("left", tactile_image)               # (3, h, w) N per cell
 
 Depth: ``depth.backend: stereo`` (pipeline.depth.stereo.StereoPair, the first two cameras).
-Masks: the classical segmenter's colour candidates, morphology and track continuation
-(pipeline.masks.classical) applied frame by frame with the same state the batch tracker keeps
-(last mask, misses, first/last area). Clouds: pipeline.clouds.frame_clouds. Tactile: DIS flow
+Masks: the classical segmenter's colour candidates and its tracker (pipeline.masks.classical:
+ObjectTracker, the very loop the batch masks stage runs) fed one frame at a time. Clouds: pipeline.clouds.frame_clouds. Tactile: DIS flow
 from the pad's first (unloaded) frame, pooled to the force model's cells, the force model.
 Nothing here reads simulator truth.
 """
@@ -17,16 +16,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from pipeline.clouds.fuse import frame_clouds
-from pipeline.depth.backends import clip_depth_range
+from pipeline.depth.base import clip_depth_range
 from pipeline.depth.stereo import StereoPair
 from pipeline.formats import Prompts, Rig
-from pipeline.masks.backends import label_names
-from pipeline.masks.classical import (_disk, clean, colour_candidates, colour_words, components,
-                                      hsv_video, pick_continuation)
+from pipeline.masks.base import label_names
+from pipeline.masks.classical import ObjectTracker, colour_candidates, colour_words, hsv_video
 
 
 @dataclass
@@ -38,40 +35,17 @@ class PerceivedFrame:
     labels: np.ndarray  # (C, H, W) uint8
 
 
-class _Track:
-    """One object in one view: pipeline.masks.classical.track's loop body, one frame per call."""
+class _OnlineTrack:
+    """pipeline.masks.classical's ObjectTracker, fed one frame per call: until the object is
+    first found each frame tries to acquire it; a lost frame is an empty mask."""
 
     def __init__(self, p) -> None:
-        self.p, self.ref, self.missed = p, None, 0
-        self.first_area = self.last_area = 0
+        self.tracker = ObjectTracker(p)
 
     def step(self, cand: np.ndarray) -> np.ndarray:
-        p = self.p
-        if self.ref is None:  # acquire: the largest blob clear of the border, plus its pieces
-            comps = components(clean(cand, p), p.min_area_px)
-            if not comps:
-                return np.zeros(cand.shape, bool)
-            ref = comps[0]
-            near = cv2.dilate(ref.astype(np.uint8), _disk(max(p.search_margin_px, 1))).astype(bool)
-            for c in comps[1:]:
-                if (c & near).any():
-                    ref = ref | c
-            self.ref, self.first_area = ref, int(ref.sum())
-            self.last_area = self.first_area
-            return ref
-        margin = min(p.search_margin_px * (1 + self.missed), max(p.reacquire_margin_px, p.search_margin_px))
-        near = cv2.dilate(self.ref.astype(np.uint8), _disk(max(margin, 1))).astype(bool)
-        mask = pick_continuation(components(clean(cand, p), p.min_area_px), self.ref, near, p)
-        area = int(mask.sum())
-        if area > p.max_growth * self.last_area:
-            mask &= cv2.dilate(self.ref.astype(np.uint8), _disk(max(p.search_margin_px, 1))).astype(bool)
-            area = int(mask.sum())
-        needed = p.reacquire_area_fraction * self.last_area if self.missed else p.lost_area_fraction * self.first_area
-        if area < max(needed, p.min_area_px):
-            self.missed += 1
-            return np.zeros(cand.shape, bool)
-        self.ref, self.last_area, self.missed = mask, area, 0
-        return mask
+        t = self.tracker
+        mask = t.acquire(cand) if t.ref is None else t.step(cand)
+        return np.zeros(cand.shape, bool) if mask is None else mask
 
 
 class OnlinePerception:
@@ -93,7 +67,7 @@ class OnlinePerception:
         self.words = [colour_words(n, cp.colours) for n in label_names(prompts)[1:]]
         if any(not w for w in self.words):
             raise ValueError(f"online classical masks need a colour word in every prompt, got {prompts}")
-        self.tracks = {c: [_Track(cp) for _ in self.words] for c in self.cams[:2]}
+        self.tracks = {c: [_OnlineTrack(cp) for _ in self.words] for c in self.cams[:2]}
 
     def step(self, rgbs: dict[str, np.ndarray], seed: int = 0) -> PerceivedFrame:
         a, b = self.cams[0], self.cams[1]
