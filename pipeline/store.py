@@ -115,10 +115,19 @@ def clean_stale_temporaries(folder: str | os.PathLike) -> int:
 # ----------------------------------------------------------------------------- manifest
 
 
+def ocra_version() -> str:
+    """The installed distribution's version (pyproject.toml), read from its metadata: the
+    pipeline imports nothing above it, so not from `ocra.__version__`."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("ocra")
+    except PackageNotFoundError:  # a source tree that was never installed
+        return "unknown"
+
+
 def make_manifest(stage: str, params: Any, inputs: Mapping[str, str | os.PathLike]) -> dict:
     """inputs: name -> path (hashed now) or an already computed hash string prefixed 'sha:'."""
-    from ocra import __version__
-
     hashes = {}
     for name, p in inputs.items():
         hashes[name] = p[4:] if isinstance(p, str) and p.startswith("sha:") else hash_path(p)
@@ -127,7 +136,7 @@ def make_manifest(stage: str, params: Any, inputs: Mapping[str, str | os.PathLik
         "stage": stage,
         "params_hash": hash_params(params),
         "inputs": hashes,
-        "ocra_version": __version__,
+        "ocra_version": ocra_version(),
     }
 
 
