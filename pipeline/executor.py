@@ -21,47 +21,14 @@ import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
-from typing import Any, Literal, TypeVar
+from typing import Any, TypeVar
 
-from pipeline.config import load_section, params_path, section
+from pipeline.config import load_section, params_path
+from pipeline.executor_base import ExecutorParams, RayParams, WorkerDied, _init_worker  # noqa: F401 (public here)
 from pipeline.progress import progress_bar
 
 T = TypeVar("T")
 R = TypeVar("R")
-
-
-@dataclass(frozen=True)
-class RayParams:
-    # None: start a Ray on this machine for the stage; "auto": the cluster this machine belongs
-    # to; "ray://head:10001": a remote cluster through Ray Client. The data folders must be at
-    # the same paths on every node (a shared filesystem), relative to the same working directory.
-    address: str | None = None
-    # CPUs of a Ray started here (None: every core); ignored when connecting to a cluster
-    num_cpus: int | None = None
-
-    def __post_init__(self) -> None:
-        if self.num_cpus is not None and self.num_cpus < 1:
-            raise ValueError(f"ray.num_cpus must be at least 1, got {self.num_cpus}")
-        if self.address is not None and self.num_cpus is not None:
-            raise ValueError("ray.num_cpus applies only to a Ray started here: set address or num_cpus, not both")
-
-
-@section("executor")
-@dataclass(frozen=True)
-class ExecutorParams:
-    backend: Literal["local", "ray"] = "local"
-    # ray: how many times an item whose worker died is re-run before the stage fails naming it
-    max_retries: int = 2
-    ray: RayParams = field(default_factory=RayParams)
-
-    def __post_init__(self) -> None:
-        if self.max_retries < 0:
-            raise ValueError(f"max_retries must be 0 or more, got {self.max_retries}")
-
-
-class WorkerDied(RuntimeError):
-    """A worker process died before finishing some items; the message names them."""
 
 
 def default_workers() -> int:
@@ -74,18 +41,6 @@ def configured_executor() -> ExecutorParams:
     if not params_path().is_file():
         return ExecutorParams()
     return load_section("executor")
-
-
-def _init_worker() -> None:
-    # Several processes on 2 cores: keep each single-threaded so they don't oversubscribe.
-    os.environ.setdefault("LP_NUM_THREADS", "1")
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:
-        pass
 
 
 def run_map(

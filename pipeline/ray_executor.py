@@ -17,7 +17,7 @@ import os
 from collections.abc import Callable
 from typing import Any, TypeVar
 
-from pipeline.executor import ExecutorParams, WorkerDied, _init_worker
+from pipeline.executor_base import ExecutorParams, WorkerDied, _init_worker
 from pipeline.progress import progress_bar
 
 T = TypeVar("T")
