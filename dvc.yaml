@@ -295,6 +295,7 @@ stages:
         - pipeline/masks
         - pipeline/clouds
         - pipeline/tactile
+        - pipeline/stats.py
         - sim
       params:
         - tasks.${key}
