@@ -267,6 +267,7 @@ stages:
         - data/tactile_forces/${key}
         - stages/export_lerobot.py
         - ocra_train/lerobot_export.py
+        - ocra_policy/observation.py
         - pipeline/lerobot.py
       params:
         - export_lerobot

@@ -32,7 +32,7 @@ from pipeline.actions import ACTION_NAMES
 from pipeline.config import section
 from pipeline.formats import Episode, FormatError
 from pipeline.lerobot import Feature, LeRobotExportError, lerobot_dataset
-from ocra_train.observation import ACTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, image_key
+from ocra_policy.observation import ACTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, image_key
 
 STATE_NAMES = ["x", "y", "z", "r6_0", "r6_1", "r6_2", "r6_3", "r6_4", "r6_5", "grip_force_n"]
 TACTILE_PREFIX = TACTILE + "."
