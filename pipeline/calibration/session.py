@@ -2,7 +2,7 @@
 
 Reads (docs/calibrate.md)::
 
-    <dir>/views/<k>/<cam>.png    (or views/<cam>.mp4: frame k of each video is view k)
+    <dir>/views/<k>/<cam>.png    (or views/<cam>.mp4 / .mkv: frame k of each video is view k)
     <dir>/table/<cam>.png        the board lying on the table: sets the world frame
     <dir>/handeye/<k>/<cam>.png  optional: the board held by the robot, cameras fixed
     <dir>/handeye/poses.json     {"<k>": T_base_tcp 4x4} the robot's end-effector poses
@@ -31,6 +31,7 @@ from pipeline.geometry.camera import PinholeCamera
 from pipeline.geometry.se3 import inverse, make_T, rotation_distance_deg
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
+VIDEO_SUFFIXES = (".mp4", ".mkv", ".avi", ".mov")
 
 
 @dataclass
@@ -71,7 +72,7 @@ def read_shots(folder: Path) -> dict[str, dict[str, np.ndarray]]:
     """{view: {camera: rgb}} of a views/ or handeye/ folder (subfolders per view, or one
     video per camera whose frame k is view k)."""
     shots: dict[str, dict[str, np.ndarray]] = {}
-    for video in sorted(folder.glob("*.mp4")):
+    for video in sorted(p for p in folder.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES):
         for k, frame in enumerate(_video_frames(video)):
             shots.setdefault(f"{k:03d}", {})[video.stem] = frame
     for view in sorted(p for p in folder.iterdir() if p.is_dir()):
@@ -120,10 +121,11 @@ def calibrate(folder: str | Path, params: CalibrateParams, previous: Rig | None 
     dets = _detect_all(detector, shots)
     cams = sorted(dets)
     intr = {c: solve.intrinsics(c, dets[c], sizes[c], params.distortion) for c in cams}
+    used = {c: {**dets[c], **intr[c].used} for c in cams}  # outlier corners left out from here on
     ref = cams[0]
     T_cam_ref, stereo_px = {ref: np.eye(4)}, {}
     for c in cams[1:]:
-        T_cam_ref[c], stereo_px[c] = solve.relative_pose(ref, c, dets[ref], dets[c], intr)
+        T_cam_ref[c], stereo_px[c] = solve.relative_pose(ref, c, used[ref], used[c], intr)
     table = {c: detector.detect(_read_rgb(p)) for c in cams
              for p in [_find_image(folder / "table", c)] if p is not None}
     T_world_cam, table_px = solve.world_from_table(table, T_cam_ref, intr, T_board_world(params))
@@ -149,6 +151,8 @@ def calibrate(folder: str | Path, params: CalibrateParams, previous: Rig | None 
     cal.problems = judge(cal, params)
     cal.notes = [f"views/{v} {c}: {len(d)} board corners found (< {solve.MIN_CORNERS}), view not used"
                  for c, views in dets.items() for v, d in sorted(views.items()) if len(d) < solve.MIN_CORNERS]
+    cal.notes += [f"views/{v} {c}: {n} corner(s) reprojecting > {solve.OUTLIER_FACTOR:g}x the median error left out"
+                  for c in cams for v, n in sorted(intr[c].rejected.items())]
     truth = folder / "truth.json"
     cal.figures = figures(cal, json.loads(truth.read_text()) if truth.is_file() else None)
     return cal

@@ -26,6 +26,10 @@ from pipeline.calibration.board import Detection
 from pipeline.geometry.se3 import inverse, make_T, rotation_distance_deg, so3_exp, so3_log
 
 MIN_CORNERS = 6  # fewer and a view's pose is poorly constrained (and calibrateCamera may fail)
+# a corner reprojecting worse than this many times the median corner error (and than the floor)
+# after the first solve is left out of the second
+OUTLIER_FACTOR = 5.0
+OUTLIER_FLOOR_PX = 0.5
 DISTORTION_FLAGS = {
     "none": cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST,
     "radial2": cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST,
@@ -45,6 +49,8 @@ class Intrinsics:
     rms_px: float
     view_px: dict[str, float]  # RMS reprojection error per view
     T_cam_board: dict[str, np.ndarray]  # per view
+    used: dict[str, Detection]  # the corners solved with, per view
+    rejected: dict[str, int]  # view -> corners left out as outliers
 
 
 @dataclass
@@ -89,28 +95,50 @@ def usable(dets: dict[str, Detection]) -> dict[str, Detection]:
     return {v: d for v, d in dets.items() if len(d) >= MIN_CORNERS}
 
 
+def _calibrate_camera(good: dict[str, Detection], size: tuple[int, int], distortion: str):
+    views = sorted(good)
+    w, h = size
+    f0 = 0.9 * max(w, h)
+    K0 = np.array([[f0, 0, (w - 1) / 2], [0, f0, (h - 1) / 2], [0, 0, 1]])
+    flags = DISTORTION_FLAGS[distortion] | cv2.CALIB_USE_INTRINSIC_GUESS
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 200, 1e-12)
+    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(
+        [good[v].board_points.astype(np.float32) for v in views],
+        [good[v].image_points.astype(np.float32) for v in views], (w, h), K0, np.zeros(5), flags=flags, criteria=crit)
+    return float(rms), K, np.ravel(dist)[:5], {v: _pose(r, t) for v, r, t in zip(views, rvecs, tvecs)}
+
+
+def _keep(det: Detection, mask: np.ndarray) -> Detection:
+    return Detection(det.ids[mask], det.image_points[mask], det.board_points[mask])
+
+
 def intrinsics(camera: str, dets: dict[str, Detection], size: tuple[int, int],
                distortion: str = "radial2") -> Intrinsics:
-    """K and distortion of one camera from its views (``size`` = (width, height))."""
+    """K and distortion of one camera from its views (``size`` = (width, height)).
+
+    Solved twice: corners that reproject far worse than the rest after the first solve (a
+    misdetected or badly refined corner; one in a few hundred at 224x224, and it moved the
+    focal length by 2 % when kept) are left out of the second and counted in ``rejected``."""
     good = usable(dets)
     if len(good) < 3:
         raise CalibrationError(
             f"camera {camera}: {len(good)} view(s) show >= {MIN_CORNERS} board corners, need at least 3 "
             f"(views seen: {', '.join(f'{v}={len(d)}' for v, d in dets.items()) or 'none'}); "
             "take more images with the whole board in view, tilted differently")
-    views = sorted(good)
-    obj = [good[v].board_points.astype(np.float32) for v in views]
-    img = [good[v].image_points.astype(np.float32) for v in views]
-    w, h = size
-    f0 = 0.9 * max(w, h)
-    K0 = np.array([[f0, 0, (w - 1) / 2], [0, f0, (h - 1) / 2], [0, 0, 1]])
-    flags = DISTORTION_FLAGS[distortion] | cv2.CALIB_USE_INTRINSIC_GUESS
-    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 200, 1e-12)
-    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(obj, img, (w, h), K0, np.zeros(5), flags=flags, criteria=crit)
-    dist = np.ravel(dist)[:5]
-    poses = {v: _pose(r, t) for v, r, t in zip(views, rvecs, tvecs)}
-    view_px = {v: _rms(_project(poses[v], good[v], K, dist)) for v in views}
-    return Intrinsics(K=K, dist=dist, rms_px=float(rms), view_px=view_px, T_cam_board=poses)
+    rms, K, dist, poses = _calibrate_camera(good, size, distortion)
+    errors = {v: np.linalg.norm(_project(poses[v], good[v], K, dist).reshape(-1, 2), axis=1) for v in good}
+    limit = max(OUTLIER_FACTOR * float(np.median(np.concatenate(list(errors.values())))), OUTLIER_FLOOR_PX)
+    kept = {v: _keep(good[v], errors[v] <= limit) for v in good}
+    rejected = {v: int(np.sum(errors[v] > limit)) for v in good if np.any(errors[v] > limit)}
+    if rejected:
+        kept = usable(kept)
+        if len(kept) >= 3:
+            rms, K, dist, poses = _calibrate_camera(kept, size, distortion)
+        else:
+            kept, rejected = good, {}
+    view_px = {v: _rms(_project(poses[v], kept[v], K, dist)) for v in kept}
+    return Intrinsics(K=K, dist=dist, rms_px=rms, view_px=view_px, T_cam_board=poses, used=kept,
+                      rejected=rejected)
 
 
 def board_pose(det: Detection, K: np.ndarray, dist: np.ndarray) -> np.ndarray:

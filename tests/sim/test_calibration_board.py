@@ -123,3 +123,35 @@ def test_cli_writes_rig_and_figures(board_set, tmp_path, monkeypatch):
     assert res.exit_code == 0, res.output
     fig = json.loads(out.read_text())
     assert "reprojection_px" in fig and "handeye_residual_mm" in fig and "focal_err_pct" not in fig
+
+
+def test_views_from_a_short_video_per_camera(board_set, tmp_path):
+    """The same views as one mp4 per camera (frame k = view k), as a user films them."""
+    from pipeline.calibration.session import _read_rgb
+    from pipeline.video import write_video
+
+    vid = tmp_path / "set"
+    shutil.copytree(board_set / "table", vid / "table")
+    (vid / "views").mkdir()
+    views = sorted(p for p in (board_set / "views").iterdir())
+    for cam in ("cam0", "cam1"):
+        write_video(vid / "views" / f"{cam}.mp4", np.stack([_read_rgb(v / f"{cam}.png") for v in views]), fps=10)
+    truth = json.loads((board_set / "truth.json").read_text())
+    shutil.copy(board_set / "truth.json", vid / "truth.json")
+    cal = calibrate(vid, CalibrateParams(table_origin_m=tuple(truth["table_origin_m"])))
+    assert sorted(cal.view_px["cam0"]) == [f"{k:03d}" for k in range(len(views))]
+    assert cal.figures["focal_err_pct"] <= 0.5 and cal.figures["principal_point_err_px"] <= 1.0
+    assert cal.hand_eye is None and cal.rig.T_world_robot_base is None
+
+
+def test_cli_sim_board_set_in_one_command(tmp_path, monkeypatch):
+    from ocra.cli import app
+
+    monkeypatch.chdir(tmp_path)  # no params.yaml: the calibrate section's defaults
+    out = tmp_path / "fig.json"
+    res = CliRunner().invoke(app, ["calibrate", str(tmp_path / "boards"), "--sim", "--seed", "1",
+                                   "--rig", str(tmp_path / "rig.json"), "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    fig = json.loads(out.read_text())
+    assert fig["focal_err_pct"] <= 0.5 and fig["extrinsic_trans_err_mm"] <= 2.0 and fig["handeye_trans_err_mm"] <= 3.0
+    assert read_rig(tmp_path).T_world_robot_base is not None
