@@ -87,12 +87,24 @@ def _frame_stats(values: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def _image_stats(frames: np.ndarray) -> dict[str, np.ndarray]:
-    """Per-channel statistics of (T, H, W, 3) uint8 frames in [0, 1], shaped (3, 1, 1) like LeRobot's."""
-    per_channel = frames.reshape(-1, 3).astype(np.float32) / 255.0
-    stats = _frame_stats(per_channel)
-    stats = {k: (v if k == "count" else v.reshape(3, 1, 1)) for k, v in stats.items()}
-    stats["count"] = np.array([len(frames)])
-    return stats
+    """Per-channel statistics of (T, H, W, 3) uint8 frames in [0, 1], shaped (3, 1, 1) like LeRobot's.
+    Exact, from each channel's 256-level histogram (quantiles: the lowest level whose cumulative
+    share reaches q, i.e. numpy's "inverted_cdf"); a histogram is ~50x cheaper than sorting pixels."""
+    pixels = frames.reshape(-1, 3)
+    hist = np.stack([np.bincount(pixels[:, c], minlength=256) for c in range(3)]).astype(np.float64)
+    n = hist[0].sum()
+    levels = np.arange(256) / 255.0
+    mean = hist @ levels / n
+    std = np.sqrt(np.maximum(hist @ levels**2 / n - mean**2, 0.0))
+    present = hist > 0
+    stats = {"min": levels[present.argmax(axis=1)], "max": levels[255 - present[:, ::-1].argmax(axis=1)],
+             "mean": mean, "std": std}
+    cdf = np.cumsum(hist, axis=1) / n
+    for q in QUANTILES:
+        stats[f"q{int(round(q * 100)):02d}"] = levels[(cdf >= q - 1e-12).argmax(axis=1)]
+    out = {k: v.reshape(3, 1, 1) for k, v in stats.items()}
+    out["count"] = np.array([len(frames)])
+    return out
 
 
 def aggregate_stats(per_episode: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:

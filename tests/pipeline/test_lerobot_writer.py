@@ -110,3 +110,16 @@ def test_bad_episode_leaves_nothing(tmp_path):
     assert not root.exists() and list(tmp_path.iterdir()) == []
     with pytest.raises(LeRobotExportError, match="cannot contain '/'"):
         Feature("observation/state", "float32", (3,))
+
+
+def test_image_stats_from_histograms_match_numpy():
+    from pipeline.lerobot import _image_stats
+
+    frames = np.random.default_rng(3).integers(0, 256, (4, 9, 7, 3), dtype=np.uint8)
+    stats = _image_stats(frames)
+    px = frames.reshape(-1, 3) / 255.0
+    for name, ref in (("min", px.min(0)), ("max", px.max(0)), ("mean", px.mean(0)), ("std", px.std(0)),
+                      ("q50", np.quantile(px, 0.5, axis=0, method="inverted_cdf")),
+                      ("q99", np.quantile(px, 0.99, axis=0, method="inverted_cdf"))):
+        assert np.allclose(stats[name].ravel(), ref), name
+    assert stats["count"][0] == 4
