@@ -58,6 +58,7 @@ CONTACT_N = 0.3  # the closing grip touches the object: a pad's normal force abo
 @dataclass
 class TrialResult:
     completed: bool = False
+    released: bool = False  # the gripper opened on the object (the release rule let go)
     stop_reason: str | None = None
     stop_detail: str = ""
     steps: int = 0
@@ -272,6 +273,7 @@ class Runner:
 
     def release(self, obs, why: str = "") -> None:
         self.gripper.set_position(OPEN_M)
+        self.result.released = True
         self.result.events.append(f"released at step {self.result.steps}" + (f" ({why})" if why else ""))
         T = obs["robot"].T_base_tcp.copy()
         for _ in range(int(round(0.6 / self.p.dt))):

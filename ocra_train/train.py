@@ -145,6 +145,34 @@ MIRROR_INPUTS_VERSION = 2
 RGB_ENCODER_VERSION = 2
 
 
+def frozen_tactile_features(policy: DiffusionPolicy, config: PolicyConfig, ds_train: PolicyDataset,
+                            ds_val: PolicyDataset, mirror: float) -> dict[str, torch.Tensor]:
+    """With a frozen tactile ViT, its features per dataset frame (and of the mirrored fields when
+    windows are mirrored) replace the force fields in both splits; {} otherwise."""
+    if not config.uses_tactile or config.tactile_finetune:
+        return {}
+    # both splits index the same global frames, so one cache serves both
+    extra = {TACTILE_FEATURES: cache_tactile_features(policy, ds_train.data)}
+    if mirror > 0:
+        mirrored = {TACTILE: mirror_force_fields(ds_train.data[TACTILE])}
+        extra[TACTILE_FEATURES_MIRRORED] = cache_tactile_features(policy, mirrored)
+    for ds in (ds_train, ds_val):
+        ds.obs_keys = [k for k in ds.obs_keys if k != TACTILE]
+    ds_train.data.pop(TACTILE)  # shared by both splits
+    return extra
+
+
+def make_optimizer(policy: DiffusionPolicy, params: list, train: TrainParams) -> torch.optim.Optimizer:
+    # ResFiLM's alpha starts at 0 and grows only once gamma/beta have found a useful direction
+    # (a saddle at 0); a larger step for this one scalar lets touch in within a short CPU run
+    # (synthetic Weight Sort, 1000 steps: |alpha| 0.04 with the base rate, 0.13 with 10x)
+    alpha = [p for n, p in policy.named_parameters() if n == "fusion.alpha" and p.requires_grad]
+    groups = [{"params": [p for p in params if all(p is not a for a in alpha)], "lr_scale": 1.0}]
+    if alpha:
+        groups.append({"params": alpha, "lr_scale": train.alpha_lr_scale, "weight_decay": 0.0})
+    return torch.optim.AdamW(groups, lr=train.lr, weight_decay=train.weight_decay, betas=(0.95, 0.999))
+
+
 def run_hash(config: PolicyConfig, train: TrainParams, dataset_path: Path, encoder: Path | None = None) -> str:
     """What a finished run is reused for: its config, the train params that change the result,
     the dataset and, for variants that start from it, the pretrained tactile encoder."""
@@ -222,27 +250,10 @@ def train_variant(
     ds_val = PolicyDataset(dataset_path, "val", keys, config.horizon, config.n_obs_steps, config.n_action_steps, share=ds_train)
     mirror = mirror_fraction(config, train)
     camera_pairs = camera_mirror_pairs(config, mirror, rig)
-    extra: dict[str, torch.Tensor] = {}
-    if config.uses_tactile and not config.tactile_finetune:
-        # both splits index the same global frames, so one cache serves both
-        feats = cache_tactile_features(policy, ds_train.data)
-        extra = {TACTILE_FEATURES: feats}
-        if mirror > 0:  # and of the mirrored fields, for the mirrored windows
-            mirrored = {TACTILE: mirror_force_fields(ds_train.data[TACTILE])}
-            extra[TACTILE_FEATURES_MIRRORED] = cache_tactile_features(policy, mirrored)
-        for ds in (ds_train, ds_val):
-            ds.obs_keys = [k for k in ds.obs_keys if k != TACTILE]
-        ds_train.data.pop(TACTILE)  # shared by both splits
+    extra = frozen_tactile_features(policy, config, ds_train, ds_val, mirror)
     val_extra = {k: v for k, v in extra.items() if k != TACTILE_FEATURES_MIRRORED}
     params = [p for p in policy.parameters() if p.requires_grad]
-    # ResFiLM's alpha starts at 0 and grows only once gamma/beta have found a useful direction
-    # (a saddle at 0); a larger step for this one scalar lets touch in within a short CPU run
-    # (synthetic Weight Sort, 1000 steps: |alpha| 0.04 with the base rate, 0.13 with 10x)
-    alpha = [p for n, p in policy.named_parameters() if n == "fusion.alpha" and p.requires_grad]
-    groups = [{"params": [p for p in params if all(p is not a for a in alpha)], "lr_scale": 1.0}]
-    if alpha:
-        groups.append({"params": alpha, "lr_scale": train.alpha_lr_scale, "weight_decay": 0.0})
-    opt = torch.optim.AdamW(groups, lr=train.lr, weight_decay=train.weight_decay, betas=(0.95, 0.999))
+    opt = make_optimizer(policy, params, train)
     ema = EMA(policy, train.ema_power, train.ema_max_decay)
     ckpt_dir = out_dir / "checkpoint"
     state = load_checkpoint(ckpt_dir, policy, ema.model, opt, rh) or {
@@ -284,13 +295,7 @@ def train_variant(
     wall = wall_before + time.perf_counter() - t_start  # across resumed sessions
     # CPU seconds of this process: on a shared machine wall time also counts other jobs
     cpu = cpu_before + time.process_time() - cpu_start
-    out_dir.mkdir(parents=True, exist_ok=True)
-    config.save(out_dir)
-    save_weights(policy, out_dir / WEIGHTS_NAME)
-    save_weights(ema.model, out_dir / EMA_NAME)
-    policy.normalizer.save(out_dir / NORMALIZER_NAME)
-    write_loss_csv(out_dir / "loss.csv", state["train_loss"], state["val_loss"])
-    plot_losses(out_dir / "loss.png", {variant: (state["train_loss"], state["val_loss"])}, f"{task} / {variant}")
+    save_run(out_dir, config, policy, ema.model, state, f"{task} / {variant}")
     summary = {
         "run_hash": rh, "task": task, "variant": variant, "steps": train.steps, "train_wall_s": wall,
         "train_cpu_s": cpu, "threads": torch.get_num_threads(),
@@ -303,6 +308,18 @@ def train_variant(
     store.write_json_metrics(done, summary)
     shutil.rmtree(ckpt_dir, ignore_errors=True)
     return summary
+
+
+def save_run(out_dir: Path, config: PolicyConfig, policy: DiffusionPolicy, ema_model: DiffusionPolicy,
+             state: dict, title: str) -> None:
+    """The run folder's config, weights, EMA weights, normaliser and loss curves."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    config.save(out_dir)
+    save_weights(policy, out_dir / WEIGHTS_NAME)
+    save_weights(ema_model, out_dir / EMA_NAME)
+    policy.normalizer.save(out_dir / NORMALIZER_NAME)
+    write_loss_csv(out_dir / "loss.csv", state["train_loss"], state["val_loss"])
+    plot_losses(out_dir / "loss.png", {config.variant: (state["train_loss"], state["val_loss"])}, title)
 
 
 def _resfilm_alpha(policy: DiffusionPolicy) -> float | None:

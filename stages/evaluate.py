@@ -119,7 +119,7 @@ def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim
                         SimClock(world), force_model=force_model, seed=seed,
                         record_video=video_path is not None, data_fps=world.cfg.fps, spec=spec or task_spec(task))
         res = runner.run(eval_params.max_trial_s)
-        verdict = truth_success(world, res.stop_reason, res.completed)
+        verdict = truth_success(world, res.stop_reason, res.completed, res.released)
         if video_path is not None and res.frames:
             from pipeline.video import write_video
 
@@ -130,7 +130,7 @@ def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim
     ms = np.asarray(res.step_ms) if res.step_ms else np.zeros(1)
     cpu = np.asarray(res.step_cpu_ms) if res.step_cpu_ms else np.zeros(1)
     return {"seed": seed, "outcome": verdict["outcome"], "reason": verdict["reason"],
-            "stop_detail": res.stop_detail, "completed": res.completed, "steps": res.steps,
+            "stop_detail": res.stop_detail, "completed": res.completed, "released": res.released, "steps": res.steps,
             "sim_s": world.now, "wall_s": time.perf_counter() - t0, "grip_feedback": res.grip_feedback,
             "control_step_ms_p50": float(np.percentile(ms, 50)), "control_step_ms_p95": float(np.percentile(ms, 95)),
             "control_step_cpu_ms_p50": float(np.percentile(cpu, 50)),

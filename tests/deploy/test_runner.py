@@ -157,7 +157,7 @@ def test_trial_from_perception_to_release_through_protocols_only(world):
     runner = _runner(world, policy, calls)
     res = runner.run(max_s=6.0)
     assert res.stop_reason is None, res.stop_detail
-    assert res.completed and any("released" in e for e in res.events)
+    assert res.completed and res.released and any("released" in e for e in res.events)
     assert calls <= set().union(*({f"{k}.{m}" for m in ms} for k, ms in PROTOCOL_METHODS.items()))
     # the pre-grasp came from the cloud: within 1 cm of the true cup axis
     pre = np.array([float(x) for x in res.events[0].split("[")[1].split("]")[0].split(",")])
@@ -271,7 +271,8 @@ def test_release_rule_hold_keeps_the_object_and_completes(world):
 
     res = _runner(world, ScriptedPolicy(), set(), spec=TaskSpec(release="hold")).run(max_s=6.0)
     assert res.completed and res.stop_reason is None, res.stop_detail
-    assert not any("released" in e for e in res.events) and any("completed at step" in e for e in res.events)
+    assert not res.released and not any("released" in e for e in res.events)
+    assert any("completed at step" in e for e in res.events)
     _, pad_obj = world.pads.world_forces(world.data)
     assert np.any(pad_obj == 0)  # the cup is still between the pads
 
