@@ -170,7 +170,7 @@ class PickCarryPlace:
             self.grasp = self._cup_pos(data) + np.array([s.aim_xy[0], s.aim_xy[1], s.grasp_dz])
             pre = self.grasp + np.array([0, 0, s.approach_height])
             self._segs[name] = _Seg(t0, t1, p_now, pre, yaw_now, s.yaw_grasp, arc=s.arc_height)
-            r = self.scene.manipulated.shape["radius"]
+            r = self.scene.manipulated.half_width
             self._q_open = min(r + s.open_clearance, self.spec.finger_travel)
         elif name == "descend":
             self._segs[name] = _Seg(t0, t1, p_now, self.grasp, yaw_now, yaw_now)
@@ -268,7 +268,7 @@ class PickCarryPlace:
                 pos[2] = self._placed_z
             if self._open_start is None:
                 self._open_start = self._finger_target.copy()
-            r = self.scene.manipulated.shape["radius"]
+            r = self.scene.manipulated.half_width
             q_rel = min(r + 0.014, self.spec.finger_travel)
             self._finger_target[:] = self._open_start + (q_rel - self._open_start) * min_jerk(u)
         self._last_cmd = (pos.copy(), yaw)

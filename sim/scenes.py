@@ -1,6 +1,6 @@
 """Scene building blocks, as MJCF built in code: a textured table in a room, lights, cameras,
-cups and boxes, 2-3 distractors, a swappable gripper, and the occupancy grid that keeps them
-apart, randomised per episode from a seeded Generator.
+cups and boxes, 2-3 distractors (sim/clutter.py) and a swappable gripper, randomised per
+episode from a seeded Generator.
 
 World frame (= rig frame): origin at the centre of the table top, z up, y away from the
 cameras, x to the cameras' right. Every labelled object is one free body whose frame is its
@@ -15,13 +15,14 @@ returns only the string.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from pipeline.formats import Prompts
+from sim.clutter import (DISTRACTOR_COLOURS, FLOOR_Z, TABLE_CENTRE_Y, TABLE_HALF, Occupancy, _f, distractors,
+                         look_xyaxes, yaw_quat)
 from sim.config import SimConfig
 from sim.grippers import GRIPPERS, GripperParts, GripperSpec
 
@@ -32,16 +33,6 @@ CUP_HALF_HEIGHT = 0.035  # 70 mm tall
 CUP_MASS_EMPTY = 0.05
 CUP_MASS_WEIGHTED = 0.30
 CUP_RGBA = (0.78, 0.07, 0.06, 1.0)
-
-TABLE_HALF = (0.55, 0.42, 0.015)
-TABLE_CENTRE_Y = 0.05
-FLOOR_Z = -0.75
-
-# Distractor palette: nothing red, brown, white or black (the task objects' colour words).
-DISTRACTOR_COLOURS = {
-    "blue": (0.14, 0.33, 0.78), "green": (0.18, 0.58, 0.24), "yellow": (0.92, 0.80, 0.14),
-    "purple": (0.50, 0.26, 0.66), "teal": (0.08, 0.58, 0.60), "light blue": (0.45, 0.70, 0.95),
-}
 
 
 @dataclass(frozen=True)
@@ -62,9 +53,17 @@ class SceneObject:
                 "shape": dict(self.shape), "mass_kg": self.mass_kg, "body": self.body}
 
     @property
+    def half_width(self) -> float:
+        """Half the widest horizontal extent: how far open fingers must clear the object's axis."""
+        s = self.shape
+        return s["radius"] if s["type"] in ("cylinder", "sphere") else float(max(s["half_extents"][:2]))
+
+    @property
     def top_z_offset(self) -> float:
         """Height of the object's top surface above its frame origin."""
         s = self.shape
+        if s["type"] == "sphere":
+            return s["radius"]
         return s["half_height"] if s["type"] == "cylinder" else s["half_extents"][2]
 
 
@@ -96,75 +95,6 @@ class Scene:
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def _f(*v: float) -> str:
-    return " ".join(f"{float(x):.6g}" for x in v)
-
-
-def yaw_quat(yaw: float) -> tuple[float, float, float, float]:
-    return (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-
-
-def look_xyaxes(pos, lookat) -> tuple[float, ...]:
-    """MuJoCo camera ``xyaxes`` (image right, image up) for a camera at ``pos`` looking at
-    ``lookat`` with a horizontal image x axis (no roll)."""
-    pos, lookat = np.asarray(pos, float), np.asarray(lookat, float)
-    fwd = lookat - pos
-    fwd /= np.linalg.norm(fwd)
-    right = np.cross(fwd, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    up = np.cross(right, fwd)
-    return tuple(right) + tuple(up)
-
-
-def _in_view(cfg: SimConfig, point, margin: float = 0.08) -> bool:
-    """Whether ``point`` projects inside every configured camera's image (``margin`` as a
-    fraction of the image, keeps clutter from being cut by the image border)."""
-    p = np.asarray(point, float)
-    aspect = cfg.width / cfg.height
-    for cam in cfg.cameras.values():
-        ax = np.asarray(look_xyaxes(cam.pos, cam.lookat))
-        right, up = ax[:3], ax[3:]
-        fwd = np.cross(up, right)  # MuJoCo cameras look along -z = up x right
-        d = p - np.asarray(cam.pos, float)
-        z = d @ fwd
-        if z <= 0:
-            return False
-        t = math.tan(math.radians(cam.fovy_deg) / 2)
-        x, y = (d @ right) / (z * t * aspect), (d @ up) / (z * t)
-        if abs(x) > 1 - 2 * margin or abs(y) > 1 - 2 * margin:
-            return False
-    return True
-
-
-class Occupancy:
-    """Footprints on the table as a 4 mm grid, for rejection sampling of object placements."""
-
-    RES = 0.004
-
-    def __init__(self) -> None:
-        xs = np.arange(-TABLE_HALF[0], TABLE_HALF[0], self.RES)
-        ys = np.arange(TABLE_CENTRE_Y - TABLE_HALF[1], TABLE_CENTRE_Y + TABLE_HALF[1], self.RES)
-        self.gx, self.gy = np.meshgrid(xs, ys)
-        self.occ = np.zeros(self.gx.shape, bool)
-
-    def _dist(self, fp: tuple) -> np.ndarray:
-        if fp[0] == "circle":
-            _, x, y, r = fp
-            return np.hypot(self.gx - x, self.gy - y) - r
-        _, x, y, hx, hy, yaw = fp
-        c, s = math.cos(yaw), math.sin(yaw)
-        dx, dy = self.gx - x, self.gy - y
-        lx, ly = np.abs(c * dx + s * dy) - hx, np.abs(-s * dx + c * dy) - hy
-        outside = np.hypot(np.maximum(lx, 0), np.maximum(ly, 0))
-        return outside + np.minimum(np.maximum(lx, ly), 0)
-
-    def free(self, fp: tuple, margin: float) -> bool:
-        return not np.any(self.occ & (self._dist(fp) <= margin))
-
-    def add(self, fp: tuple, margin: float = 0.0) -> None:
-        self.occ |= self._dist(fp) <= margin
 
 
 # --------------------------------------------------------------------------- shared pieces
@@ -235,8 +165,9 @@ def _camera_xml(cfg: SimConfig) -> str:
     return "\n    ".join(out)
 
 
-def cup_xml(obj: SceneObject, inertia_scale: float = 1.0) -> str:
-    r, hh, m = CUP_RADIUS, CUP_HALF_HEIGHT, obj.mass_kg
+def cup_xml(obj: SceneObject, inertia_scale: float = 1.0, material: str = "mat_cup") -> str:
+    """An open cup: a cylinder of ``obj.shape``'s radius and half height, its inside dark."""
+    r, hh, m = obj.shape["radius"], obj.shape["half_height"], obj.mass_kg
     # A thin-walled plastic cup has more inertia per mass than a solid cylinder; a weight at
     # its bottom is closer to solid. Either way the inertia scales with the mass.
     ixx = inertia_scale * m * (3 * r * r + 4 * hh * hh) / 12
@@ -245,7 +176,7 @@ def cup_xml(obj: SceneObject, inertia_scale: float = 1.0) -> str:
     <body name="{obj.body}" pos="{_f(*obj.pos)}" quat="{_f(*yaw_quat(obj.yaw))}">
       <freejoint name="{obj.body}"/>
       <inertial pos="0 0 0" mass="{m:.6g}" diaginertia="{_f(ixx, ixx, izz)}"/>
-      <geom name="{obj.body}" type="cylinder" size="{_f(r, hh)}" material="mat_cup"
+      <geom name="{obj.body}" type="cylinder" size="{_f(r, hh)}" material="{material}"
             friction="0.8 0.005 0.0001"/>
       <geom name="{obj.body}_inside" type="cylinder" size="{_f(r - 0.0035, 0.0001)}" pos="0 0 {hh + 0.0001:.6g}"
             material="mat_cup_inside" contype="0" conaffinity="0"/>
@@ -264,55 +195,6 @@ def box_xml(obj: SceneObject, material: str, tape: bool = False) -> str:
             friction="0.8 0.005 0.0001"/>
       {tape_xml}
     </body>"""
-
-
-def _distractors(rng: np.random.Generator, occ: Occupancy, keepout: list[tuple], n: int,
-                 cfg: SimConfig) -> tuple[str, list[dict]]:
-    """Static clutter in colours no prompt uses; never in a task object's line of sight."""
-    for fp in keepout:
-        occ.add(fp)
-    colours = list(DISTRACTOR_COLOURS)
-    rng.shuffle(colours)
-    xml, info = [], []
-    for i in range(n):
-        kind = ["box", "cylinder", "book", "ball"][int(rng.integers(4))]
-        colour = colours[i % len(colours)]
-        for _ in range(200):
-            x = rng.uniform(-0.30, 0.30)
-            y = rng.uniform(-0.22, 0.32)
-            yaw = rng.uniform(-math.pi, math.pi)
-            if kind == "box":
-                size = (rng.uniform(0.018, 0.03), rng.uniform(0.018, 0.03), rng.uniform(0.015, 0.035))
-                fp = ("rect", x, y, size[0], size[1], yaw)
-            elif kind == "book":
-                size = (rng.uniform(0.05, 0.075), rng.uniform(0.035, 0.05), rng.uniform(0.008, 0.015))
-                fp = ("rect", x, y, size[0], size[1], yaw)
-            elif kind == "cylinder":
-                size = (rng.uniform(0.015, 0.028), rng.uniform(0.02, 0.05))
-                fp = ("circle", x, y, size[0])
-            else:
-                size = (rng.uniform(0.018, 0.03),)
-                fp = ("circle", x, y, size[0])
-            if occ.free(fp, margin=0.03) and _in_view(cfg, (x, y, size[-1])):
-                break
-        else:
-            continue  # table too full: fewer distractors
-        occ.add(fp)
-        name = f"distractor{i}"
-        gtype = {"box": "box", "book": "box", "cylinder": "cylinder", "ball": "sphere"}[kind]
-        z = size[-1] if gtype != "sphere" else size[0]
-        xml.append(f"""
-    <body name="{name}" pos="{_f(x, y, z)}" quat="{_f(*yaw_quat(yaw))}">
-      <geom name="{name}" type="{gtype}" size="{_f(*size)}" material="mat_{colour.replace(' ', '_')}"/>
-    </body>""")
-        info.append({"name": name, "kind": kind, "colour": colour, "pos": [x, y, z], "size": list(size)})
-    return "".join(xml), info
-
-
-def sight_keepout(x: float, y: float, half_width: float) -> tuple:
-    """The strip between an object and the cameras (at -y), where clutter would occlude it."""
-    depth = 0.35
-    return ("rect", x, y - depth / 2, half_width, depth / 2, 0.0)
 
 
 # --------------------------------------------------------------------------- a scene
@@ -349,7 +231,7 @@ def build_scene(task: str, rng: np.random.Generator, cfg: SimConfig | None = Non
     layout = w.scene(rng, cfg, variant)
     lo, hi = cfg.distractors
     n_distract = int(rng.integers(lo, hi + 1))
-    distract_xml, distract_info = _distractors(rng, Occupancy(), layout.keepout, n_distract, cfg)
+    distract_xml, distract_info = distractors(rng, Occupancy(), layout.keepout, n_distract, cfg)
     start_pos, start_quat = hand_start_pose(rng)
     parts: GripperParts = GRIPPERS[gripper](rng, start_pos, start_quat)
     xml = _assemble(task, cfg, _room_assets(rng) + w.assets, _room_body(rng), layout.objects_xml,

@@ -13,9 +13,9 @@ import math
 import numpy as np
 
 from pipeline.formats import Prompts
+from sim.clutter import Occupancy, sight_keepout
 from sim.judge import Trial, judge_pick_place
-from sim.scenes import (CUP_HALF_HEIGHT, CUP_MASS_EMPTY, CUP_RADIUS, Layout, Occupancy, SceneObject, box_xml,
-                        cup_xml, sight_keepout)
+from sim.scenes import CUP_HALF_HEIGHT, CUP_MASS_EMPTY, CUP_RADIUS, Layout, SceneObject, box_xml, cup_xml
 
 PROMPTS = Prompts("red cup", ("brown box",))
 DURATION_S = 4.5
