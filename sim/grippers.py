@@ -5,7 +5,7 @@ actuators, contact exclusions) and a ``GripperSpec`` naming the parts the demons
 renderer and truth recorder need (pads, pad sites, finger joints, actuators, mocap body).
 
 The hand-held demonstrator tool lives here; the robot gripper (sim/robot_gripper.py) has its own
-builder in ``GRIPPERS`` and fills the same spec, so scenes, truth and hooks stay unchanged.
+builder in ``sim.scenes.GRIPPERS`` and fills the same spec, so scenes, truth and hooks stay unchanged.
 
 Demonstrator frame ("hand", also the TCP): origin midway between the two pad surfaces at the
 pad centre, z up toward the palm and handle, x the closing axis (left finger at -x, right at
@@ -16,7 +16,6 @@ its tip, y = z cross x.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -164,16 +163,3 @@ def demonstrator_gripper(rng: np.random.Generator, start_pos, start_quat,
         force_limit=FINGER_FORCE_LIMIT,
     )
     return GripperParts(assets, worldbody, equality, actuators, contact, spec)
-
-
-def robot_gripper(rng: np.random.Generator, start_pos, start_quat, prefix: str = "robot_") -> GripperParts:
-    """The robot evaluation env's gripper (sim/robot_gripper.py)."""
-    from sim.robot_gripper import robot_gripper as build
-
-    return build(rng, start_pos, start_quat, prefix)
-
-
-GRIPPERS: dict[str, Callable[..., GripperParts]] = {
-    "demonstrator": demonstrator_gripper,
-    "robot": robot_gripper,
-}

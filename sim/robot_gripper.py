@@ -3,7 +3,7 @@
 Same pad geometry, friction, pad frames and TCP frame as the demonstrator's tool
 (sim/grippers.py), so tactile readings and grasp offsets mean the same; different looks (dark
 gunmetal housing, a blue band, a flange and a robot link instead of a hand and forearm).
-``sim.grippers.GRIPPERS["robot"]`` builds it, so ``build_scene(..., gripper="robot")`` works.
+``sim.scenes.GRIPPERS["robot"]`` builds it, so ``build_scene(..., gripper="robot")`` works.
 """
 
 from __future__ import annotations

@@ -15,6 +15,7 @@ returns only the string.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -24,7 +25,12 @@ from pipeline.formats import Prompts
 from sim.clutter import (DISTRACTOR_COLOURS, FLOOR_Z, TABLE_CENTRE_Y, TABLE_HALF, Occupancy, _f, distractors,
                          look_xyaxes, yaw_quat)
 from sim.config import SimConfig
-from sim.grippers import GRIPPERS, GripperParts, GripperSpec
+from sim.grippers import GripperParts, GripperSpec, demonstrator_gripper
+from sim.robot_gripper import robot_gripper
+
+# The gripper builders (``build_scene(..., gripper=)``): the demonstrator's hand-held tool
+# (sim/grippers.py) and the robot evaluation env's gripper (sim/robot_gripper.py).
+GRIPPERS: dict[str, Callable[..., GripperParts]] = {"demonstrator": demonstrator_gripper, "robot": robot_gripper}
 
 # --------------------------------------------------------------------------- task objects
 

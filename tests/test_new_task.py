@@ -24,6 +24,7 @@ import math
 from pipeline.formats import Prompts
 from sim.clutter import sight_keepout
 from sim.judge import judge_pick_place
+from sim.pick_carry_place import PickCarryPlace as demonstrator  # the shared script
 from sim.scenes import Layout, SceneObject, box_xml, cup_xml
 
 PROMPTS = Prompts("orange cup", ("white mat",))

@@ -12,12 +12,12 @@ A world module defines (see sim/tasks/stack.py, and docs/own-task.md for a walk-
     def scene(rng, cfg, variant) -> sim.scenes.Layout
                                 the task objects, their MJCF, the target and the clutter keep-out;
                                 every random draw from ``rng``
+    demonstrator                the script: a class taking (scene, model, rng, cfg.demonstrator,
+                                duration_s, pad_reader), e.g. sim.pick_carry_place.PickCarryPlace
     def judge(trial: sim.judge.Trial) -> dict
                                 {outcome: success | process_failure | outcome_failure, reason, ...}
 
 and optionally
-
-    demonstrator                a script factory (default sim.pick_carry_place.PickCarryPlace)
     def outcome(scene, object_poses) -> dict
                                 whether the final poses fulfil the task ({"success": bool, ...});
                                 default sim.judge.resting_on (the object upright on its target)
@@ -39,7 +39,7 @@ from typing import Any
 
 from pipeline.formats import Prompts
 
-REQUIRED = ("PROMPTS", "DURATION_S", "scene", "judge")
+REQUIRED = ("PROMPTS", "DURATION_S", "scene", "demonstrator", "judge")
 
 
 @dataclass(frozen=True)
@@ -72,10 +72,7 @@ class World:
         return None if fn is None else fn(int(n))
 
     def demonstrator(self, *args, **kwargs):
-        factory = getattr(self.module, "demonstrator", None)
-        if factory is None:
-            from sim.pick_carry_place import PickCarryPlace as factory
-        return factory(*args, **kwargs)
+        return self.module.demonstrator(*args, **kwargs)
 
 
 def known_worlds() -> list[str]:

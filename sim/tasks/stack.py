@@ -15,6 +15,7 @@ import numpy as np
 from pipeline.formats import Prompts
 from sim.clutter import Occupancy, sight_keepout
 from sim.judge import Trial, judge_pick_place
+from sim.pick_carry_place import PickCarryPlace
 from sim.scenes import CUP_HALF_HEIGHT, CUP_MASS_EMPTY, CUP_RADIUS, Layout, SceneObject, box_xml, cup_xml
 
 PROMPTS = Prompts("red cup", ("brown box",))
@@ -51,6 +52,9 @@ def scene(rng: np.random.Generator, cfg, variant: str | None = None) -> Layout:
                sight_keepout(cx, cy, 0.08), sight_keepout(bx, by, 0.11)]
     xml = cup_xml(cup, CUP_INERTIA_SCALE) + box_xml(box, "mat_box", tape=True)
     return Layout([cup, box], "brown box", keepout, xml)
+
+
+demonstrator = PickCarryPlace
 
 
 def judge(trial: Trial) -> dict:

@@ -16,6 +16,7 @@ import numpy as np
 from pipeline.formats import Prompts
 from sim.clutter import Occupancy, sight_keepout
 from sim.judge import Trial, judge_pick_place
+from sim.pick_carry_place import PickCarryPlace
 from sim.scenes import (CUP_HALF_HEIGHT, CUP_MASS_EMPTY, CUP_MASS_WEIGHTED, CUP_RADIUS, Layout, SceneObject, box_xml,
                         cup_xml)
 
@@ -75,6 +76,9 @@ def scene(rng: np.random.Generator, cfg, variant: str | None = None) -> Layout:
            + box_xml(white, "mat_tray_white") + box_xml(black, "mat_tray_black"))
     return Layout([cup, white, black], target, keepout, xml,
                   extra={"weight_class": variant, "cup_mass_kg": mass})
+
+
+demonstrator = PickCarryPlace
 
 
 def judge(trial: Trial) -> dict:

@@ -136,7 +136,7 @@ def test_a_moved_context_object_is_a_collision_unless_the_world_moves_it(placed,
         (pkg / "__init__.py").write_text("")
         (pkg / "movable_box.py").write_text(
             '"""Stack, but the task may push the box."""\n'
-            "from sim.tasks.stack import DURATION_S, PROMPTS, judge, scene  # noqa: F401\n"
+            "from sim.tasks.stack import DURATION_S, PROMPTS, demonstrator, judge, scene  # noqa: F401\n"
             'MOVABLE_CONTEXT = ("brown box",)\n')
         sys.path.insert(0, str(pkg.parent))
         try:

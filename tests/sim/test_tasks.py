@@ -30,10 +30,10 @@ def test_world_by_dotted_path_and_broken_worlds(tmp_path, monkeypatch):
     (pkg / "__init__.py").write_text("")
     (pkg / "halfway.py").write_text("from pipeline.formats import Prompts\nPROMPTS = Prompts('red cup')\n")
     (pkg / "bad_movable.py").write_text(
-        "from sim.tasks.stack import DURATION_S, PROMPTS, judge, scene  # noqa: F401\n"
+        "from sim.tasks.stack import DURATION_S, PROMPTS, demonstrator, judge, scene  # noqa: F401\n"
         "MOVABLE_CONTEXT = ('green box',)\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    with pytest.raises(ValueError, match="lacks DURATION_S, scene, judge"):
+    with pytest.raises(ValueError, match="lacks DURATION_S, scene, demonstrator, judge"):
         load_world("reg_worlds.halfway")
     with pytest.raises(ValueError, match="MOVABLE_CONTEXT names \\['green box'\\]"):
         load_world("reg_worlds.bad_movable")
