@@ -196,6 +196,7 @@ stages:
         - ocra_train/dataset.py
         - ocra_train/windows.py
         - ocra_train/config.py
+        - ocra_policy/config.py
         - ocra_policy/observation.py
         - ocra_policy/normalize.py
         - pipeline/actions.py

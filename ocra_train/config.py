@@ -1,37 +1,17 @@
-"""params.yaml sections of the learning half: `dataset`, `policy`, `train`, `export`.
+"""params.yaml sections of the training side: `dataset`, `train`, `export`.
 
-`policy` describes the main model (the paper's Ours by default). Each name in `train.variants`
-is that section plus the fixed overrides in `VARIANTS`, so the baselines and ablations differ
-from Ours in exactly the fields the paper changes and share every other hyperparameter.
+The `policy` section (the main model, the paper's Ours by default, and the variants as its
+overrides) is ocra_policy.config's: the same dataclass is every export's config.json.
 `dvc exp run -S policy.obs=scene_cloud` changes the main model ("ours") itself.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Literal
 
-from pipeline.config import ParamsError, section
-
-ObsKind = Literal["object_cloud", "scene_cloud", "rgb"]
-TactileKind = Literal["pretrained", "scratch", "none"]
-FusionKind = Literal["resfilm", "concat"]
-
-# Variant name -> overrides of the `policy` section (names as in the paper's tables).
-VARIANTS: dict[str, dict[str, str]] = {
-    "ours": {},
-    "dp_rgb": {"obs": "rgb", "tactile": "none"},  # DP (RGB)
-    "dp_wo_oc": {"obs": "scene_cloud", "tactile": "none"},  # DP (w/o OC): whole scene cloud
-    "ours_wo_tactile": {"tactile": "none"},
-    "ours_wo_pretrain": {"tactile": "scratch"},  # same ViT, random init
-    "ours_wo_fusion": {"fusion": "concat"},  # concatenation instead of ResFiLM
-}
-# How the paper's tables name them.
-VARIANT_TITLES: dict[str, str] = {
-    "ours": "Ours", "dp_rgb": "DP (RGB)", "dp_wo_oc": "DP (w/o OC)", "ours_wo_tactile": "Ours w/o tactile",
-    "ours_wo_pretrain": "Ours w/o pretrain", "ours_wo_fusion": "Ours w/o fusion",
-}
+from pipeline.config import section
+from ocra_policy.config import VARIANTS
 
 
 @section("dataset")
@@ -63,67 +43,6 @@ class DatasetParams:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
         if min(self.image_size, self.n_points, self.n_scene_points) <= 0:
             raise ValueError("image_size, n_points and n_scene_points must be positive")
-
-
-@section("policy")
-@dataclass(frozen=True)
-class PolicyParams:
-    obs: ObsKind = "object_cloud"
-    tactile: TactileKind = "pretrained"
-    fusion: FusionKind = "resfilm"
-    resfilm_alpha: Literal["scalar", "per_channel"] = "scalar"  # one gate, or one per feature channel
-    tactile_encoder: str = "models/tactile_encoder"  # pretrained TactileViT (config.json + safetensors)
-    tactile_finetune: bool = False  # False: the ViT stays frozen (features cached once in training)
-    # the latest observation steps whose touch is encoded: 1 halves the ViT's share of a chunk
-    # (touch is a present-state signal; motion history comes from the clouds and poses)
-    tactile_obs_steps: int = 1
-    use_state: bool = True  # the object's current pose (translation + 6D rotation) as input
-    n_obs_steps: int = 2
-    horizon: int = 16
-    # actions executed per chunk; per task name, "default" for the others
-    n_action_steps: dict[str, int] = field(default_factory=lambda: {"default": 8, "weight_sort": 4})
-    n_points: int = 128  # points the cloud encoder sees per frame (random subset of the dataset's);
-    # the per-point MLP dominates training cost on CPU: 256 points cost ~1.5x per step
-    feature_dim: int = 64  # per-modality feature size (cloud, tactile, RGB per camera, state)
-    # ResNet-18 stage widths are rgb_width * (1, 2, 4, 8); 64 is the recipe's (torchvision's), too
-    # slow to train on 2 cores (docs/policy.md: ~59 s a step against 1.2 s at 8)
-    rgb_width: int = 8
-    rgb_crop: int = 76  # random crop in training, centre crop at inference (Diffusion Policy)
-    # Diffusion Policy uses (256, 512, 1024) on GPUs; (32, 64, 128) keeps 10 DDIM steps + the tactile
-    # ViT under 50 ms on 2 cores and a variant's training within minutes
-    unet_dims: tuple[int, ...] = (32, 64, 128)
-    unet_kernel_size: int = 5
-    unet_groups: int = 8
-    step_embed_dim: int = 64  # diffusion-step embedding
-    num_train_timesteps: int = 100
-    num_inference_steps: int = 10
-    beta_schedule: str = "squaredcos_cap_v2"
-    # sample: the denoiser regresses the clean chunk. On the default Stack demos after 1000 steps
-    # it learned the observation -> action mapping and epsilon did not (docs/policy.md)
-    prediction_type: Literal["epsilon", "sample"] = "sample"
-    clip_sample: bool = True
-
-    def __post_init__(self) -> None:
-        if self.n_obs_steps < 1 or self.horizon < 1:
-            raise ValueError("n_obs_steps and horizon must be positive")
-        if not 1 <= self.tactile_obs_steps <= self.n_obs_steps:
-            raise ValueError(f"tactile_obs_steps must be in 1..n_obs_steps, got {self.tactile_obs_steps}")
-        if "default" not in self.n_action_steps:
-            raise ValueError("n_action_steps needs a 'default' entry")
-        for task, n in self.n_action_steps.items():
-            if not 1 <= n <= self.horizon - self.n_obs_steps + 1:
-                raise ValueError(
-                    f"n_action_steps.{task}={n}: need 1 <= n <= horizon - n_obs_steps + 1 "
-                    f"= {self.horizon - self.n_obs_steps + 1}"
-                )
-        down = 2 ** (len(self.unet_dims) - 1)
-        if self.horizon % down:
-            raise ValueError(f"horizon {self.horizon} must be a multiple of {down} (U-Net downsamplings)")
-        if self.num_inference_steps > self.num_train_timesteps:
-            raise ValueError("num_inference_steps cannot exceed num_train_timesteps")
-
-    def action_steps_for(self, task: str) -> int:
-        return self.n_action_steps.get(task, self.n_action_steps["default"])
 
 
 @section("train")
@@ -187,10 +106,3 @@ class TrainParams:
 @dataclass(frozen=True)
 class ExportParams:
     use_ema: bool = True  # export the EMA weights (what evaluation used)
-
-
-def variant_policy(policy: PolicyParams, name: str) -> PolicyParams:
-    """The `policy` section with variant `name`'s overrides applied."""
-    if name not in VARIANTS:
-        raise ParamsError(f"unknown policy variant '{name}'; known: {', '.join(VARIANTS)}")
-    return dataclasses.replace(policy, **VARIANTS[name])

@@ -138,7 +138,7 @@ def write_tiny_tactile_encoder(directory: str | Path, seed: int = 123) -> Path:
 
 
 def tiny_policy_params(tactile_encoder: str | Path, **overrides):
-    from ocra_train.config import PolicyParams
+    from ocra_policy.config import PolicyParams
 
     base = dict(tactile_encoder=str(tactile_encoder), horizon=8, n_action_steps={"default": 4}, n_points=32,
                 feature_dim=16, rgb_width=4, rgb_crop=28, unet_dims=(16, 32), step_embed_dim=16)

@@ -32,8 +32,8 @@ from pipeline.progress import progress_bar
 from ocra_train.augment import TACTILE_FEATURES_MIRRORED, mirror_camera_pairs, mirror_force_fields, mirror_x
 from ocra_train.checkpoint import load_checkpoint, save_checkpoint
 from ocra_policy.weights import EMA_NAME, NORMALIZER_NAME, WEIGHTS_NAME, save_weights
-from ocra_train.config import PolicyParams, TrainParams, variant_policy
-from ocra_policy.config import PolicyConfig
+from ocra_train.config import TrainParams
+from ocra_policy.config import PolicyConfig, PolicyParams, variant_policy
 from ocra_policy.normalize import Normalizer
 from ocra_policy.observation import ACTION, MOTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, TACTILE_FEATURES, TACTILE_TOTALS
 from ocra_policy.policy import DiffusionPolicy
@@ -61,20 +61,10 @@ def policy_config(policy: PolicyParams, dataset_attrs: dict, task: str, variant:
             vit = TactileViTConfig.from_dict(json.loads(cfg_path.read_text())).to_dict()
         else:
             vit = TactileViTConfig().to_dict()
-    return PolicyConfig(
-        variant=variant, task=task, obs=policy.obs, tactile=policy.tactile, fusion=policy.fusion,
-        resfilm_alpha=policy.resfilm_alpha,
-        tactile_finetune=policy.tactile_finetune, tactile_obs_steps=policy.tactile_obs_steps,
-        use_state=policy.use_state,
-        n_obs_steps=policy.n_obs_steps, horizon=policy.horizon, n_action_steps=policy.action_steps_for(task),
-        action_mode=dataset_attrs["action_mode"], n_points=policy.n_points, feature_dim=policy.feature_dim,
-        cameras=tuple(dataset_attrs["cameras"]), image_size=dataset_attrs["image_size"],
-        rgb_width=policy.rgb_width, rgb_crop=policy.rgb_crop, n_pads=max(1, dataset_attrs.get("n_pads", 2)),
+    return policy.checkpoint_config(
+        task, variant, action_mode=dataset_attrs["action_mode"], cameras=tuple(dataset_attrs["cameras"]),
+        image_size=dataset_attrs["image_size"], n_pads=max(1, dataset_attrs.get("n_pads", 2)),
         tactile_cell_mm=dataset_attrs.get("tactile_cell_mm", 0.4), tactile_vit=vit,
-        unet_dims=tuple(policy.unet_dims), unet_kernel_size=policy.unet_kernel_size, unet_groups=policy.unet_groups,
-        step_embed_dim=policy.step_embed_dim, num_train_timesteps=policy.num_train_timesteps,
-        num_inference_steps=policy.num_inference_steps, beta_schedule=policy.beta_schedule,
-        prediction_type=policy.prediction_type, clip_sample=policy.clip_sample,
     )
 
 
@@ -233,7 +223,7 @@ def train_variant(
     variant: str,
     rig=None,
 ) -> dict:
-    """Train `variant` (a name in ocra_train.config.VARIANTS); returns summary.json's content.
+    """Train `variant` (a name in ocra_policy.config.VARIANTS); returns summary.json's content.
     `rig`: the task's rig, for mirroring an RGB variant's cameras (default: raw/<task>/rig.json)."""
     dataset_path, out_dir = Path(dataset_path), Path(out_dir)
     torch.set_num_threads(train.threads or os.cpu_count() or 1)

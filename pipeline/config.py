@@ -32,6 +32,7 @@ SECTION_MODULES: list[str] = [
     "pipeline.clouds.config",
     "pipeline.registration.config",
     "pipeline.tactile.config",
+    "ocra_policy.config",
     "ocra_train.config",
     "ocra_train.lerobot_export",
     "deploy.config",

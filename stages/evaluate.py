@@ -38,7 +38,7 @@ import numpy as np
 import typer
 
 from deploy.config import SPLITS
-from ocra_train.config import VARIANT_TITLES
+from ocra_policy.config import VARIANT_TITLES
 from pipeline import store
 from pipeline.config import ParamsError, load_section
 from pipeline.stats import wilson_interval

@@ -12,7 +12,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from ocra_train.config import VARIANT_TITLES
+from ocra_policy.config import VARIANT_TITLES
 from pipeline.tasks import load_tasks, raw_dir
 from pipeline.validate import validate
 

@@ -21,8 +21,7 @@ import numpy as np
 def _policy_and_observation(seed: int = 0):
     import torch
 
-    from ocra_train.config import PolicyParams
-    from ocra_policy.config import PolicyConfig
+    from ocra_policy.config import PolicyParams
     from ocra_policy.models.tactile_vit import TactileViTConfig
     from ocra_policy.normalize import Normalizer, compute_stats
     from ocra_policy.observation import ACTION, MOTION, POINT_CLOUD, STATE, TACTILE, TACTILE_TOTALS
@@ -33,13 +32,7 @@ def _policy_and_observation(seed: int = 0):
     pretrained = Path(p.tactile_encoder) / "config.json"
     if pretrained.is_file():  # time the architecture the pipeline actually pretrained
         vit = TactileViTConfig.from_dict(json.loads(pretrained.read_text()))
-    cfg = PolicyConfig(
-        n_obs_steps=p.n_obs_steps, horizon=p.horizon, n_action_steps=p.action_steps_for("default"),
-        n_points=p.n_points, feature_dim=p.feature_dim, tactile_vit=vit.to_dict(),
-        tactile_obs_steps=p.tactile_obs_steps,
-        unet_dims=tuple(p.unet_dims), unet_kernel_size=p.unet_kernel_size, unet_groups=p.unet_groups,
-        step_embed_dim=p.step_embed_dim, num_inference_steps=p.num_inference_steps,
-    )
+    cfg = p.checkpoint_config("default", "ours", tactile_vit=vit.to_dict())
     rng = np.random.default_rng(seed)
     dims = {ACTION: 10, STATE: 9, POINT_CLOUD: 4, MOTION: 9, TACTILE_TOTALS: 6}
     stats = {k: compute_stats(rng.normal(size=(64, d))) for k, d in dims.items()}

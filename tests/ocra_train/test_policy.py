@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from ocra_train.config import VARIANTS, variant_policy
+from ocra_policy.config import VARIANTS, variant_policy
 from ocra_policy.observation import ACTION, TACTILE, TACTILE_FEATURES, TACTILE_TOTALS
 from ocra_train.synthetic import build_synthetic_dataset, tiny_policy_params, write_tiny_tactile_encoder
 from ocra_train.train import build_policy, cache_tactile_features, policy_config

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from ocra_train.config import VARIANTS, PolicyParams, TrainParams, variant_policy
+from ocra_policy.config import VARIANTS, PolicyParams, variant_policy
+from ocra_train.config import TrainParams
 from pipeline.config import ParamsError, load_section
 
 
