@@ -286,15 +286,10 @@ def train_variant(
     # CPU seconds of this process: on a shared machine wall time also counts other jobs
     cpu = cpu_before + time.process_time() - cpu_start
     save_run(out_dir, config, policy, ema.model, state, f"{task} / {variant}")
-    summary = {
-        "run_hash": rh, "task": task, "variant": variant, "steps": train.steps, "train_wall_s": wall,
-        "train_cpu_s": cpu, "threads": torch.get_num_threads(),
-        "final_train_loss": state["train_loss"][-1][1] if state["train_loss"] else None,
-        "final_val_loss": state["val_loss"][-1][1] if state["val_loss"] else None,
-        "train_windows": len(ds_train), "val_windows": len(ds_val),
-        "alpha": _resfilm_alpha(ema.model),
-        "train_loss": state["train_loss"], "val_loss": state["val_loss"],
-    }
+    summary = {"run_hash": rh, "task": task, "variant": variant, "steps": train.steps, "train_wall_s": wall,
+               "train_cpu_s": cpu, "threads": torch.get_num_threads(), **_final_losses(state),
+               "train_windows": len(ds_train), "val_windows": len(ds_val), "alpha": _resfilm_alpha(ema.model),
+               "train_loss": state["train_loss"], "val_loss": state["val_loss"]}
     store.write_json_metrics(done, summary)
     shutil.rmtree(ckpt_dir, ignore_errors=True)
     return summary
@@ -310,6 +305,11 @@ def save_run(out_dir: Path, config: PolicyConfig, policy: DiffusionPolicy, ema_m
     policy.normalizer.save(out_dir / NORMALIZER_NAME)
     write_loss_csv(out_dir / "loss.csv", state["train_loss"], state["val_loss"])
     plot_losses(out_dir / "loss.png", {config.variant: (state["train_loss"], state["val_loss"])}, title)
+
+
+def _final_losses(state: dict) -> dict:
+    return {"final_train_loss": state["train_loss"][-1][1] if state["train_loss"] else None,
+            "final_val_loss": state["val_loss"][-1][1] if state["val_loss"] else None}
 
 
 def _resfilm_alpha(policy: DiffusionPolicy) -> float | None:
