@@ -1,4 +1,7 @@
 # The DAG (docs/stages.md). Every stage fans out over the tasks in params.yaml, never over episodes.
+# Per-episode outputs are `persist: true`: DVC keeps them when their stage re-runs and the stage
+# re-does only new or changed episodes (their manifests say which); such stages skip the run-cache
+# (docs/scale.md).
 stages:
   simulate:
     foreach: ${tasks}
@@ -29,7 +32,8 @@ stages:
       params:
         - depth
       outs:
-        - data/depth/${key}
+        - data/depth/${key}:
+            persist: true
       metrics:
         - metrics/depth/${key}.json:
             cache: false
@@ -47,7 +51,8 @@ stages:
       params:
         - masks
       outs:
-        - data/masks/${key}
+        - data/masks/${key}:
+            persist: true
       metrics:
         - metrics/masks/${key}.json:
             cache: false
@@ -67,7 +72,8 @@ stages:
       params:
         - clouds
       outs:
-        - data/clouds/${key}
+        - data/clouds/${key}:
+            persist: true
       metrics:
         - metrics/clouds/${key}.json:
             cache: false
@@ -85,7 +91,8 @@ stages:
       params:
         - trajectories
       outs:
-        - data/trajectories/${key}
+        - data/trajectories/${key}:
+            persist: true
       metrics:
         - metrics/trajectories/${key}.json:
             cache: false
@@ -149,7 +156,8 @@ stages:
       params:
         - tactile_flow
       outs:
-        - data/tactile_flow/${key}
+        - data/tactile_flow/${key}:
+            persist: true
       metrics:
         - metrics/tactile/flow_${key}.json:
             cache: false
@@ -168,7 +176,8 @@ stages:
       params:
         - tactile_forces
       outs:
-        - data/tactile_forces/${key}
+        - data/tactile_forces/${key}:
+            persist: true
       metrics:
         - metrics/tactile/forces_${key}.json:
             cache: false

@@ -9,7 +9,9 @@ episodes run on the executor that params.yaml's `executor` section names (pipeli
 
 from __future__ import annotations
 
+import hashlib
 import json
+import shutil
 import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -51,21 +53,22 @@ def run_episodes(
     out_dir.mkdir(parents=True, exist_ok=True)
     store.clean_stale_temporaries(out_dir)
     episodes = list_episodes(raw)
-    jobs, cached = [], {}
+    code = code_fingerprint(stage)
+    made_by = _read_code_record(out_dir, code)
+    jobs, cached, manifests = [], {}, {}
     for ep in episodes:
         inputs = {k: Path(v) for k, v in inputs_for(ep).items()}
-        manifest = store.make_manifest(stage, params, inputs)
+        manifest = manifests[ep.episode_id] = store.make_manifest(stage, params, inputs)
         out_path = out_dir / f"{ep.episode_id}{suffix}"
-        if store.is_fresh(out_path, manifest):
+        if store.is_fresh(out_path, manifest) and made_by.get(ep.episode_id) == _manifest_digest(out_path):
             cached[ep.episode_id] = (store.read_manifest(out_path) or {}).get("metrics", {})
             continue
         jobs.append(EpisodeJob(stage, ep, out_path, params, inputs, manifest))
-    # remove artifacts of episodes that no longer exist, so outputs mirror the inputs
-    keep = {f"{ep.episode_id}{suffix}" for ep in episodes}
+    # outputs mirror the inputs: remove artifacts of episodes that no longer exist, and the stale
+    # ones now (so whatever is left after a failed run was made by this code and these inputs)
+    keep = {f"{ep.episode_id}{suffix}" for ep in episodes} - {job.out_path.name for job in jobs}
     for p in out_dir.iterdir():
         if p.name not in keep and not p.name.startswith("."):
-            import shutil
-
             shutil.rmtree(p) if p.is_dir() else p.unlink()
     try:
         fresh = run_map(process, jobs, workers=workers, desc=f"{stage} {raw.name}",
@@ -73,10 +76,71 @@ def run_episodes(
     finally:
         # a worker that died mid-episode left its temporary behind (its retry wrote the artifact)
         store.clean_stale_temporaries(out_dir)
+        _write_code_record(out_dir, code, {
+            e: _manifest_digest(out_dir / f"{e}{suffix}") for e, m in manifests.items()
+            if store.is_fresh(out_dir / f"{e}{suffix}", m)})
     done = dict(cached)
     for job, metrics in zip(jobs, fresh):
         done[job.episode.episode_id] = metrics
     return [done[ep.episode_id] for ep in episodes]
+
+
+# Which code made the artifacts in a stage folder: `.<folder>.ocra-code.json` beside the folder
+# (data/depth/.stack.ocra-code.json), {"code": the stage's code_fingerprint, "episodes": {id:
+# digest of the artifact's manifest}}. DVC keeps these folders across re-runs (`persist: true`),
+# so after a code change the episodes are stale even though their manifests (params and input
+# hashes) still match. The record is outside the folder, so outside the DVC output: a code edit
+# that changes no artifact leaves every downstream stage's inputs, and DVC's decisions, as they
+# were. A folder without a record (first run, or restored by `dvc pull`) is re-made in full once.
+def code_record_path(out_dir: Path) -> Path:
+    return out_dir.parent / f".{out_dir.name}.ocra-code.json"
+
+
+def _manifest_digest(artifact: Path) -> str | None:
+    m = store.read_manifest(artifact)
+    return None if m is None else hashlib.sha256(json.dumps(m, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _read_code_record(out_dir: Path, code: str) -> dict[str, str]:
+    """episode id -> manifest digest of the artifacts that the current code made (else empty)."""
+    try:
+        record = json.loads(code_record_path(out_dir).read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+    return dict(record.get("episodes", {})) if record.get("code") == code else {}
+
+
+def _write_code_record(out_dir: Path, code: str, episodes: dict[str, str | None]) -> None:
+    with store.atomic_path(code_record_path(out_dir)) as tmp:
+        tmp.write_text(json.dumps({"code": code, "episodes": episodes}, indent=1, sort_keys=True) + "\n")
+
+
+def code_fingerprint(stage: str, dvc_yaml: Path = Path("dvc.yaml")) -> str:
+    """Hash of the source a stage runs: its dvc.yaml deps that no stage writes (stages/depth.py,
+    pipeline/depth, ...). DVC keeps a per-episode stage's outputs across re-runs (`persist`), so
+    a code change must make the episodes stale here, as it makes the stage stale for DVC. Away
+    from a dvc.yaml that names the stage, every source file of the pipeline and stages rooms."""
+    import pipeline
+    import yaml
+
+    code: list[Path] = []
+    if dvc_yaml.is_file():
+        stages = (yaml.safe_load(dvc_yaml.read_text()) or {}).get("stages", {})
+        written = [str(next(iter(o)) if isinstance(o, dict) else o).split("${")[0].rstrip("/")
+                   for st in stages.values() for o in (st.get("do", st).get("outs") or [])]
+        deps = (stages.get(stage) or {}).get("do", stages.get(stage) or {}).get("deps") or []
+        code = [Path(d) for d in deps if "${" not in d and Path(d).exists()
+                and not any(d == w or d.startswith(w + "/") for w in written)]
+    if not code:
+        code = [Path(pipeline.__file__).parent, Path(__file__).parent]
+    h = hashlib.sha256()
+    for root in code:
+        files = [root] if root.is_file() else sorted(p for p in root.rglob("*") if p.is_file())
+        for f in files:
+            if "__pycache__" in f.parts or f.suffix == ".pyc":
+                continue
+            h.update(str(f.relative_to(root.parent)).encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def with_metrics(manifest: dict, metrics: Mapping[str, Any]) -> dict:
