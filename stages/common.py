@@ -3,8 +3,11 @@
 A stage provides `process(job) -> dict` that writes the job's artifact at `job.out_path`
 (atomically, with `job.manifest`) and returns that episode's metrics. `run_episodes` skips
 episodes whose artifact manifest matches (same stage, params and input hashes) and reuses the
-metrics saved in that manifest, so a re-run after a crash only redoes what is missing. The
-episodes run on the executor that params.yaml's `executor` section names (pipeline/executor.py).
+metrics saved in that manifest, so a re-run after a crash, or after demonstrations were added,
+only redoes what is missing. Manifests can't see code, so beside each stage folder
+`.<folder>.ocra-code.json` records which code made its artifacts (`code_fingerprint`); after a
+code change every episode is redone. The episodes run on the executor that params.yaml's
+`executor` section names (pipeline/executor.py).
 """
 
 from __future__ import annotations
