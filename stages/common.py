@@ -25,7 +25,7 @@ import numpy as np
 
 from pipeline import store
 from pipeline.config import ParamsError, load_section
-from pipeline.executor import run_map
+from pipeline.executor import WorkerDied, run_map
 from pipeline.formats import Episode, FormatError, list_episodes
 from pipeline.tasks import metrics_path, raw_dir, stage_dir
 from pipeline.video import VideoError
@@ -187,11 +187,12 @@ def task_main(stage: str, task: str, run: Callable[..., dict], errors: tuple[typ
     """The body of a per-episode stage's command: run it on one task with its params section,
     reading the `upstream` stages' folders (passed as `<stage>_dir=`), write
     metrics/<stage>/<task>.json and say what was done. Bad input (a params, format or video
-    error, or one of `errors`) exits with its message, which names the file and field."""
+    error, or one of `errors`) exits with its message, which names the file and field; so does
+    a worker that died on an episode (WorkerDied names the episode)."""
     try:
         folders = {f"{up}_dir": stage_dir(up, task) for up in upstream}
         metrics = run(raw_dir(task), stage_dir(stage, task), load_section(stage), workers, **folders)
-    except (ParamsError, FormatError, VideoError, *errors) as e:
+    except (ParamsError, FormatError, VideoError, WorkerDied, *errors) as e:
         raise SystemExit(f"error: {e}") from None
     store.write_json_metrics(metrics_path(stage, task), metrics)
     print(f"{stage_dir(stage, task)}: {stage} for {metrics['episodes']} episode(s)", file=sys.stderr)

@@ -116,3 +116,15 @@ def test_ray_without_retries_fails_naming_the_episode(ray_session, ray_by_value,
     # the dead attempt's temporary is gone; the other episode is whole, so a re-run redoes only 000001
     assert sorted(p.name for p in out.iterdir()) == ["000000.zarr"]
     assert run_episodes("kill", toy_task, out, {"p": 1}, dies_first_time, lambda ep: {}) == [{"ok": 1.0}] * 2
+
+
+def test_a_stage_command_reports_a_dead_worker_as_an_error_line(tmp_path, monkeypatch):
+    from stages.common import task_main
+
+    def run(*args, **kwargs):
+        raise WorkerDied("depth toy: the worker died on toy/000001 after 2 retries (WorkerCrashedError)")
+
+    monkeypatch.setattr("stages.common.raw_dir", lambda task: tmp_path / task)
+    monkeypatch.setattr("stages.common.load_section", lambda stage: None)
+    with pytest.raises(SystemExit, match=r"^error: depth toy: the worker died on toy/000001"):
+        task_main("depth", "toy", run)
