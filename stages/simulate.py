@@ -30,6 +30,8 @@ def simulate_task(task: str, out: Path, workers: int | None = None) -> None:
         tmp.mkdir(parents=True)
         generate_task(task, spec.episodes, spec.seed, tmp, cfg, workers=workers, hooks=sensor_hooks(),
                       world=spec.world_name(task))
+        # a worker that died mid-episode (then retried on the ray executor) left its temporary
+        store.clean_stale_temporaries(tmp / task / "episodes")
         os.replace(tmp / task, tmp.with_name(tmp.name + ".task"))
         tmp.rmdir()
         os.replace(tmp.with_name(tmp.name + ".task"), tmp)
