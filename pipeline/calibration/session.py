@@ -29,6 +29,7 @@ from pipeline.calibration.config import CalibrateParams
 from pipeline.formats import FormatError, Rig, TactilePad, rig_from_dict
 from pipeline.geometry.camera import PinholeCamera
 from pipeline.geometry.se3 import inverse, make_T, rotation_distance_deg
+from pipeline.video import VideoError, read_video
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".avi", ".mov")
@@ -55,17 +56,10 @@ def _read_rgb(path: Path) -> np.ndarray:
 
 
 def _video_frames(path: Path) -> list[np.ndarray]:
-    cap = cv2.VideoCapture(str(path))
-    if not cap.isOpened():
-        raise FormatError(f"{path}: cannot open the video")
-    frames = []
-    while True:
-        ok, bgr = cap.read()
-        if not ok:
-            break
-        frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
-    cap.release()
-    return frames
+    try:
+        return list(read_video(path))
+    except VideoError as e:
+        raise FormatError(str(e)) from None
 
 
 def read_shots(folder: Path) -> dict[str, dict[str, np.ndarray]]:

@@ -52,3 +52,24 @@ def sim_episodes(tmp_path_factory) -> SimEpisodes:
         generate_episode("stack", 0, seed, task_dir, tiny_config())
         tiny.append(task_dir)
     return SimEpisodes(root, cfg, tuple(tiny))
+
+
+def scripted_grasp(world, force: float = 6.0):
+    """Scripted grasp at the true cup (tests may read truth; the runner may not): open, come down
+    from 10 cm above, close with ``force`` and let the squeeze settle. Returns (robot, gripper, T)."""
+    import numpy as np
+
+    from deploy.hardware.sim import SimGripper, SimRobot
+
+    robot, grip = SimRobot(world), SimGripper(world)
+    cup = world.object_poses()[0][:3, 3]
+    T = np.eye(4)
+    T[:3, 3] = cup + [0, 0, 0.10]
+    grip.set_position(0.1)
+    robot.move_to(T, blocking=True)
+    T[:3, 3] = cup
+    robot.move_to(T, blocking=True)
+    grip.set_force(force)
+    for _ in range(8):
+        world.advance(0.1)
+    return robot, grip, T

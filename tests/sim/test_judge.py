@@ -11,11 +11,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from deploy.hardware.sim import SimGripper, SimRobot
 from sim.config import SimConfig
 from sim.judge import Trial, judge_pick_place
 from sim.robot_env import RobotWorld, truth_success
 from sim.tasks import load_world
+from tests.sim.conftest import scripted_grasp
 
 SEED = 100_000
 
@@ -26,17 +26,7 @@ def cfg():
 
 
 def _grasp_and_lift(world: RobotWorld, lift_m: float = 0.12):
-    robot, grip = SimRobot(world), SimGripper(world)
-    cup = world.object_poses()[0][:3, 3]
-    T = np.eye(4)
-    T[:3, 3] = cup + [0, 0, 0.10]
-    grip.set_position(0.1)
-    robot.move_to(T, blocking=True)
-    T[:3, 3] = cup
-    robot.move_to(T, blocking=True)
-    grip.set_force(6.0)
-    for _ in range(8):
-        world.advance(0.1)
+    robot, grip, T = scripted_grasp(world, 6.0)
     T[2, 3] += lift_m
     robot.move_to(T, blocking=True)
     return robot, grip, T

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from sim.config import SimConfig
-from deploy.hardware.sim import SimCamera, SimGripper, SimRobot, SimTactile
+from deploy.hardware.sim import SimCamera, SimTactile
 from sim.robot_env import RobotWorld, truth_success
+from tests.sim.conftest import scripted_grasp
 
 SEED = 100_000
 
@@ -15,22 +16,6 @@ SEED = 100_000
 @pytest.fixture(scope="module")
 def cfg():
     return SimConfig(distractors=(2, 2))
-
-
-def _grasp(world: RobotWorld, force: float = 6.0):
-    """Scripted grasp at the true cup (tests may read truth; the runner may not)."""
-    robot, grip = SimRobot(world), SimGripper(world)
-    cup = world.object_poses()[0][:3, 3]
-    T = np.eye(4)
-    T[:3, 3] = cup + [0, 0, 0.10]
-    grip.set_position(0.1)
-    robot.move_to(T, blocking=True)
-    T[:3, 3] = cup
-    robot.move_to(T, blocking=True)
-    grip.set_force(force)
-    for _ in range(8):
-        world.advance(0.1)
-    return robot, grip, T
 
 
 def _carry(world, robot, T, to_xy, z):
@@ -79,7 +64,7 @@ def test_robot_gripper_differs_in_looks_not_in_pads(cfg):
 def test_force_controlled_grasp_holds_the_cup_and_adapters_give_sensor_data(cfg):
     world = RobotWorld("stack", SEED, cfg)
     try:
-        robot, grip, T = _grasp(world, 6.0)
+        robot, grip, T = scripted_grasp(world, 6.0)
         normal = world.pads.pad_forces(world.data)[0][:, 0]
         np.testing.assert_allclose(normal, 6.0, rtol=0.1)
         st = grip.get_state()
@@ -115,7 +100,7 @@ def test_classifier_success_stall_and_safety_stop(cfg):
     try:
         assert truth_success(world, None, False)["reason"].startswith("stall")
         assert truth_success(world, "object_lost", False)["outcome"] == "process_failure"
-        robot, grip, T = _grasp(world)
+        robot, grip, T = scripted_grasp(world)
         box = world.object_poses()[1]
         top = box[2, 3] + world.scene.objects[1].shape["half_extents"][2]
         T = _carry(world, robot, T, box[:2, 3], top + 0.035 + 0.004)
@@ -130,7 +115,7 @@ def test_classifier_wrong_tray_is_an_outcome_failure(cfg):
     world = RobotWorld("weight_sort", SEED + 1, cfg)  # odd seed: the weighted cup -> black tray
     try:
         assert world.scene.place_on == "black tray"
-        robot, grip, T = _grasp(world, 8.0)
+        robot, grip, T = scripted_grasp(world, 8.0)
         white = world.object_poses()[1]
         top = white[2, 3] + world.scene.objects[1].shape["half_extents"][2]
         T = _carry(world, robot, T, white[:2, 3], top + 0.035 + 0.004)
