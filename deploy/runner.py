@@ -45,6 +45,7 @@ from deploy.perception_online import OnlinePerception, OnlineTactile, field_tota
 from deploy.planner import ChunkPlanner
 from deploy.release import ReleaseRule
 from deploy.safety import SafetyMonitor, SafetyStop, StopReason
+from deploy.trace import TrialTrace
 from pipeline.tasks import TaskSpec
 
 GRASP_FLOOR_N = 5.0  # the grasp closes with at least this (the first chunk may predict ~0)
@@ -70,6 +71,7 @@ class TrialResult:
     frames: list[np.ndarray] = field(default_factory=list)  # (H, C*W, 3) per step, for the video
     events: list[str] = field(default_factory=list)
     grip_feedback: str = "tactile"  # tactile | gripper_force
+    trace: TrialTrace = field(default_factory=TrialTrace)  # per control step, for `ocra show trial`
 
 
 def load_frozen(path) -> Any:
@@ -194,7 +196,7 @@ class Runner:
         self.gripper.set_position(OPEN_M)
         for T in (plan.T_world_pregrasp, plan.T_world_grasp):
             self.stream_to(self.to_base(T))
-        self.result.events.append(f"pre-grasp at {np.round(plan.T_world_grasp[:3, 3], 3).tolist()} from perception")
+        self.note(f"pre-grasp at {np.round(plan.T_world_grasp[:3, 3], 3).tolist()} from perception")
         self.push(self.observe())
         _, forces = self.planner.predict()
         f0 = float(np.clip(max(float(np.max(forces)), GRASP_FLOOR_N), self.p.force.min_n, self.p.force.max_n))
@@ -204,7 +206,7 @@ class Runner:
         self.release_rule.start(f0)
         self.planner.clear()
         self.push(obs)
-        self.result.events.append(f"grasp closed at {f0:.1f} N")
+        self.note(f"grasp closed at {f0:.1f} N")
 
     def close_on_object(self, force_n: float, max_wait_s: float) -> dict[str, Any]:
         """Close under ``force_n`` until the fingers touch (the gripper's flag or the pads), settle."""
@@ -243,16 +245,31 @@ class Runner:
         target = self.planner.next_target()
         lifted = float(self.object_pose(obs)[2, 3] - self._T_world_object0[2, 3])
         decision = self.release_rule.step(float(target.grip_force_n), lifted, shear, self.result.steps)
+        command = float("nan")
+        if decision.action == "carry":
+            self.move(target.T_base_tcp, obs)
+        if decision.action not in ("release", "complete"):
+            command = self.grip_to(decision.grip_n, normal, decision.slip_shear)
+        self.record_step(obs, target, command, normal)
         if decision.action == "release":
             self.release(obs, decision.why)
             return True
         if decision.action == "complete":
-            self.result.events.append(f"completed at step {self.result.steps} ({decision.why})")
+            self.note(f"completed at step {self.result.steps} ({decision.why})")
             return True
-        if decision.action == "carry":
-            self.move(target.T_base_tcp, obs)
-        self.grip_to(decision.grip_n, normal, decision.slip_shear)
         return False
+
+    def record_step(self, obs, target, command_n: float, normal: np.ndarray) -> None:
+        """This step in the trial's trace: the perceived object, the chunk still to execute (as
+        TCP targets in the world frame), the policy's grip force, the command and the pads' force."""
+        chunk = [target.T_base_tcp] + [t.T_base_tcp for t in self.planner.plan]
+        self.result.trace.record(self.result.steps, self.clock.now(), self.object_pose(obs),
+                                 [self.T_world_base @ T for T in chunk], float(target.grip_force_n), command_n,
+                                 normal)
+
+    def note(self, text: str) -> None:
+        self.result.events.append(text)
+        self.result.trace.event(self.result.steps, text)
 
     def check_safety(self, obs) -> tuple[np.ndarray, np.ndarray]:
         """Object still seen, measured grip force under the ceiling; returns (normal, shear) per pad."""
@@ -267,14 +284,16 @@ class Runner:
         self.robot.move_to(safe)
         self._last_target = safe
 
-    def grip_to(self, setpoint_n: float, normal: np.ndarray, shear: np.ndarray) -> None:
+    def grip_to(self, setpoint_n: float, normal: np.ndarray, shear: np.ndarray) -> float:
         cmd = self.grip.step(setpoint_n, normal, shear)
-        self.gripper.set_force(self.safety.limit_grip_command(max(cmd.force_n, 0.0)))
+        force_n = self.safety.limit_grip_command(max(cmd.force_n, 0.0))
+        self.gripper.set_force(force_n)
+        return float(force_n)
 
     def release(self, obs, why: str = "") -> None:
         self.gripper.set_position(OPEN_M)
         self.result.released = True
-        self.result.events.append(f"released at step {self.result.steps}" + (f" ({why})" if why else ""))
+        self.note(f"released at step {self.result.steps}" + (f" ({why})" if why else ""))
         T = obs["robot"].T_base_tcp.copy()
         for _ in range(int(round(0.6 / self.p.dt))):
             self.clock.wait(self.p.dt)
@@ -291,7 +310,10 @@ class Runner:
                 t0, c0 = time.perf_counter(), time.process_time()
                 obs = self.observe()
                 self.push(obs)
+                limited = len(self.safety.events)
                 done = self.control_step(obs)
+                for e in self.safety.events[limited:]:  # commands the monitor limited this step
+                    r.trace.event(r.steps, f"{e.reason.value}: {e.detail}")
                 r.step_ms.append((time.perf_counter() - t0) * 1000.0 - obs["sense_ms"])
                 r.step_cpu_ms.append((time.process_time() - c0) * 1000.0 - obs["sense_cpu_ms"])
                 r.sense_ms.append(obs["sense_ms"])
@@ -311,6 +333,7 @@ class Runner:
 
     def stop(self, stop: SafetyStop) -> None:
         self.result.stop_reason, self.result.stop_detail = stop.reason.value, str(stop)
+        self.result.trace.event(self.result.steps, f"stop: {stop.reason.value}: {stop}")
         self.robot.stop()
         if stop.reason.opens_gripper:
             self.gripper.set_position(OPEN_M)

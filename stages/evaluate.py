@@ -121,10 +121,12 @@ def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim
         res = runner.run(eval_params.max_trial_s)
         verdict = truth_success(world, res.stop_reason, res.completed, res.released)
         if video_path is not None and res.frames:
+            from deploy.trace import trace_path
             from pipeline.video import write_video
 
             video_path.parent.mkdir(parents=True, exist_ok=True)
             write_video(video_path, np.stack(res.frames), fps=deploy_params.rate_hz, crf=23, pix_fmt="yuv420p")
+            res.trace.save(trace_path(video_path))  # what `ocra show trial` draws beside the video
     finally:
         world.close()
     ms = np.asarray(res.step_ms) if res.step_ms else np.zeros(1)

@@ -169,6 +169,12 @@ def test_trial_from_perception_to_release_through_protocols_only(world):
     assert world.log.max_lift_m > 0.015
     assert v["outcome"] == "outcome_failure" and "off the brown box" in v["reason"], v
     assert len(res.frames) > res.steps and res.frames[0].shape == (224, 448, 3)
+    # the trace: one row per control step, the chunk's first target is the step's command
+    tr = res.trace
+    assert tr.step == list(range(res.steps)) and len(tr.chunk_T_world_tcp) == res.steps
+    assert all(c.shape[1:] == (4, 4) and len(c) >= 1 for c in tr.chunk_T_world_tcp)
+    assert np.isfinite(tr.grip_command_n[0]) and np.isnan(tr.grip_command_n[-1])  # the last step released
+    assert any("released" in text for _, text in tr.events) and tr.events[0][1].startswith("pre-grasp")
 
 
 def test_gross_rotation_from_the_policy_is_a_safety_stop(world):

@@ -33,6 +33,10 @@ def test_evaluate_writes_metrics_videos_and_table(tmp_path, monkeypatch):
         assert (lo, hi) == ((0.2065, 1.0) if m["ours"][k] == 1.0 else (0.0, 0.7935)), (k, lo, hi)
     video = reports / "ours" / "trial_00.mp4"
     assert video.is_file() and probe_frame_count(video) > 15
+    from deploy.trace import TrialTrace, trace_path
+
+    trace = TrialTrace.load(trace_path(video))  # what `ocra show trial` draws
+    assert len(trace.step) == json.loads((reports / "ours" / "trials.json").read_text())[0]["steps"]
     trials = json.loads((reports / "ours" / "trials.json").read_text())
     assert trials[0]["reason"] and trials[0]["seed"] == params.seed_offset["test"]  # Stack's seed is 0
     table = (tmp_path / "reports" / "stack.md").read_text()
