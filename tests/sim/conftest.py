@@ -73,3 +73,14 @@ def scripted_grasp(world, force: float = 6.0):
     for _ in range(8):
         world.advance(0.1)
     return robot, grip, T
+
+
+def scripted_release(world, robot, grip, T) -> None:
+    """Open the fingers, let go, and back 8 cm up from ``T``."""
+    grip.set_position(0.1)
+    for _ in range(5):
+        world.advance(0.1)
+    up = T.copy()
+    up[2, 3] += 0.08
+    robot.move_to(up, blocking=True)
+    world.advance(0.3)

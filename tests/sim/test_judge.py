@@ -15,7 +15,7 @@ from sim.config import SimConfig
 from sim.judge import Trial, judge_pick_place
 from sim.robot_env import RobotWorld, truth_success
 from sim.tasks import load_world
-from tests.sim.conftest import scripted_grasp
+from tests.sim.conftest import scripted_grasp, scripted_release
 
 SEED = 100_000
 
@@ -35,16 +35,6 @@ def _grasp_and_lift(world: RobotWorld, lift_m: float = 0.12):
 def _box_top(world: RobotWorld) -> tuple[np.ndarray, float]:
     box = world.object_poses()[1]
     return box[:3, 3], float(box[2, 3] + world.scene.objects[1].shape["half_extents"][2])
-
-
-def _open_and_back_off(world, robot, grip, T):
-    grip.set_position(0.1)
-    for _ in range(5):
-        world.advance(0.1)
-    up = T.copy()
-    up[2, 3] += 0.08
-    robot.move_to(up, blocking=True)
-    world.advance(0.3)
 
 
 def _set_pose(world: RobotWorld, body: str, pos, quat=(1.0, 0.0, 0.0, 0.0)) -> None:
@@ -67,7 +57,7 @@ def placed(cfg):
     T[2, 3] = top + 0.035 + 0.004
     robot.move_to(T, blocking=True)
     held = truth_success(world, None, True, released=False)
-    _open_and_back_off(world, robot, grip, T)
+    scripted_release(world, robot, grip, T)
     yield world, world.data.qpos.copy(), held
     world.close()
 
@@ -170,7 +160,7 @@ def test_released_above_the_target_is_judged_where_it_lands(cfg):
         T[:2, 3] = centre[:2]
         T[2, 3] = top + 0.035 + 0.05  # let go 5 cm above the box
         robot.move_to(T, blocking=True)
-        _open_and_back_off(world, robot, grip, T)
+        scripted_release(world, robot, grip, T)
         v = truth_success(world, None, True)
         assert v["outcome"] in ("success", "outcome_failure") and "drop" not in v["reason"], v
         assert v["fell_from_m"] == 0.0

@@ -8,7 +8,7 @@ import pytest
 from sim.config import SimConfig
 from deploy.hardware.sim import SimCamera, SimTactile
 from sim.robot_env import RobotWorld, truth_success
-from tests.sim.conftest import scripted_grasp
+from tests.sim.conftest import scripted_grasp, scripted_release
 
 SEED = 100_000
 
@@ -27,16 +27,6 @@ def _carry(world, robot, T, to_xy, z):
     up[2, 3] = z
     robot.move_to(up, blocking=True)
     return up
-
-
-def _release(world, robot, grip, T):
-    grip.set_position(0.1)
-    for _ in range(5):
-        world.advance(0.1)
-    up = T.copy()
-    up[2, 3] += 0.08
-    robot.move_to(up, blocking=True)
-    world.advance(0.3)
 
 
 def test_robot_gripper_differs_in_looks_not_in_pads(cfg):
@@ -104,7 +94,7 @@ def test_classifier_success_stall_and_safety_stop(cfg):
         box = world.object_poses()[1]
         top = box[2, 3] + world.scene.objects[1].shape["half_extents"][2]
         T = _carry(world, robot, T, box[:2, 3], top + 0.035 + 0.004)
-        _release(world, robot, grip, T)
+        scripted_release(world, robot, grip, T)
         v = truth_success(world, None, True)
         assert v["outcome"] == "success", v
     finally:
@@ -119,7 +109,7 @@ def test_classifier_wrong_tray_is_an_outcome_failure(cfg):
         white = world.object_poses()[1]
         top = white[2, 3] + world.scene.objects[1].shape["half_extents"][2]
         T = _carry(world, robot, T, white[:2, 3], top + 0.035 + 0.004)
-        _release(world, robot, grip, T)
+        scripted_release(world, robot, grip, T)
         v = truth_success(world, None, True)
         assert v["outcome"] == "outcome_failure" and "wrong target" in v["reason"], v
     finally:
