@@ -69,7 +69,7 @@ class TrialTrace:
                     f, step=np.asarray(self.step, np.int64), t_s=np.asarray(self.t_s),
                     T_world_object=np.asarray(self.T_world_object).reshape(-1, 4, 4), chunk_T_world_tcp=chunks,
                     grip_target_n=np.asarray(self.grip_target_n), grip_command_n=np.asarray(self.grip_command_n),
-                    measured_normal_n=np.asarray(self.measured_normal_n).reshape(-1, pads),
+                    measured_normal_n=np.asarray(self.measured_normal_n, float).reshape(len(self.step), pads),
                     events=np.asarray(json.dumps(self.events)))
         return Path(path)
 
