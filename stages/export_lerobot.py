@@ -47,7 +47,7 @@ def run(raw: Path, dataset: Path, tactile_forces: Path | None, out: Path, params
 
 
 def main(task: str = typer.Option(..., help="task name from params.yaml")) -> None:
-    from stages.dataset import dataset_path
+    from pipeline.tasks import dataset_path
 
     try:
         metrics = run(raw_dir(task), dataset_path(task), stage_dir("tactile_forces", task), lerobot_dir(task))
