@@ -240,7 +240,8 @@ trajectories:
   normal_radius_m: 0.01
   normal_max_nn: 30
   warm_start: true
-  reference: previous
+  reference: model   # previous | keyframe | model (frame-to-model, no drift: docs/perception-masks-trajectories.md)
+  model: {voxel_m: 0.002, max_points_per_voxel: 1, min_fitness_to_grow: 0.8, max_points: 20000, rotation_damping: 0.05}
   keyframe_min_fitness: 0.8
   kernel: {kind: huber, scale_m: 0.002}
   gate: {min_fitness: 0.6, max_inlier_rmse_m: 0.003, max_step_translation_m: 0.05, max_step_rotation_deg: 20.0,

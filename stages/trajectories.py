@@ -11,7 +11,8 @@ Metrics metrics/trajectories/<task>.json: rot_err_deg_median/p95, trans_err_mm_m
 (pooled over every step of every episode), the same medians over the steps in which the object
 moves (`*_moving`; most steps of a pick-and-place are at rest), the moving-step rotation error
 without its unobservable part about a cylinder's axis (`rot_err_deg_median_moving_off_axis`),
-drift_mm_median / drift_mm_max (over episodes), flagged_steps (summed); error keys None without
+drift_mm_median / drift_mm_max (over episodes), body_point_err_mm_median (a body point, the true
+origin at frame 0, carried by the estimate vs truth, pooled over every frame), flagged_steps (summed); error keys None without
 truth.
 """
 
@@ -26,7 +27,7 @@ from pipeline import store
 from pipeline.config import load_section
 from pipeline.formats import Episode
 from pipeline.registration.config import TrajectoryParams
-from pipeline.registration.metrics import (moving_steps, off_axis_rotation_errors, read_truth_object_poses,
+from pipeline.registration.metrics import (body_point_errors_mm, moving_steps, off_axis_rotation_errors, read_truth_object_poses,
                                            read_truth_symmetry_axis, step_errors, trajectory_metrics)
 from pipeline.registration.track import TrajectoryError, manipulated_points, track_clouds
 from pipeline.tasks import stage_dir
@@ -66,6 +67,7 @@ def process(job: EpisodeJob) -> dict:
         rot, trans = step_errors(traj.relative, truth)
         metrics["step_rot_err_deg"], metrics["step_trans_err_mm"] = rot.tolist(), trans.tolist()
         metrics["step_moving"] = moving_steps(truth).tolist()
+        metrics["step_body_point_err_mm"] = body_point_errors_mm(traj.relative, truth).tolist()
         if axis is not None:
             off = off_axis_rotation_errors(traj.relative, truth, axis)
             metrics["step_rot_err_off_axis_deg"] = off.tolist()
@@ -103,6 +105,8 @@ def summarise(per_episode: list[dict]) -> dict:
         out[f"{name}_p95"] = float(np.percentile(vals, 95)) if len(vals) else None
         moving = _pooled(per_episode, key, moving_only=True)
         out[f"{name}_median_moving"] = float(np.median(moving)) if len(moving) else None
+    body = _pooled(per_episode, "step_body_point_err_mm")  # every frame, not only steps
+    out["body_point_err_mm_median"] = float(np.median(body)) if len(body) else None
     off = _pooled(per_episode, "step_rot_err_off_axis_deg", moving_only=True)
     out["rot_err_deg_median_moving_off_axis"] = float(np.median(off)) if len(off) else None
     for k in ("flagged_steps", "unrecovered_steps", "moving_steps"):  # counts, not means

@@ -55,6 +55,19 @@ class KissIcpParams:
     convergence: float = 1e-5
 
 
+@dataclass(frozen=True)
+class ObjectModelParams:
+    """`reference: model`: the body-frame object model frames are registered against."""
+
+    voxel_m: float = 0.002  # model voxel (about the cloud's point spacing)
+    max_points_per_voxel: int = 1  # first come first kept: the model never moves a point
+    min_fitness_to_grow: float = 0.8  # a frame joins the model only when it fits this well
+    max_points: int = 20000  # stop growing past this (a cup's surface at 2 mm is ~5k)
+    # > 0: register with damped point-to-plane (model_track.py), so turns that the shape can't
+    # show (a cup about its axis) stay at the prediction; 0: the `method` registrar
+    rotation_damping: float = 0.05
+
+
 @section("trajectories")
 @dataclass(frozen=True)
 class TrajectoryParams:
@@ -66,18 +79,23 @@ class TrajectoryParams:
     normal_max_nn: int = 30  # ... and size
     warm_start: bool = True  # initial guess = the previous step's motion (constant velocity)
     # previous: register frame t+1 against frame t. keyframe: against the last keyframe while
-    # it still fits (less drift: errors stop adding up at rest), falling back to the previous
-    reference: Literal["previous", "keyframe"] = "previous"
+    # it still fits (less drift: errors stop adding up at rest), falling back to the previous.
+    # model: against a body-frame object model that grows (model_track.py; no drift by design)
+    reference: Literal["previous", "keyframe", "model"] = "model"
     keyframe_min_fitness: float = 0.8  # below this overlap with the keyframe, start a new one
     kernel: RobustKernelParams = field(default_factory=RobustKernelParams)
     gate: QualityGate = field(default_factory=QualityGate)
     global_registration: GlobalRegistrationParams = field(default_factory=GlobalRegistrationParams)
     kiss_icp: KissIcpParams = field(default_factory=KissIcpParams)
+    model: ObjectModelParams = field(default_factory=ObjectModelParams)
 
     def __post_init__(self) -> None:
         if self.max_correspondence_m <= 0:
             raise ValueError(f"max_correspondence_m: must be > 0, got {self.max_correspondence_m}")
         if not 0.0 <= self.gate.min_fitness <= 1.0:
             raise ValueError(f"gate.min_fitness: expected 0..1, got {self.gate.min_fitness}")
+        if self.model.voxel_m <= 0 or self.model.max_points_per_voxel < 1:
+            raise ValueError("model.voxel_m must be > 0 and model.max_points_per_voxel >= 1, got "
+                             f"{self.model.voxel_m}, {self.model.max_points_per_voxel}")
         if self.kernel.scale_m <= 0:
             raise ValueError(f"kernel.scale_m: must be > 0, got {self.kernel.scale_m}")

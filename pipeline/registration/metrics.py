@@ -57,6 +57,18 @@ def drift_mm(relative: np.ndarray, truth_poses: np.ndarray) -> float:
     return float(1000.0 * np.linalg.norm(p[:3] - truth_poses[-1, :3, 3]))
 
 
+def body_point_errors_mm(relative: np.ndarray, truth_poses: np.ndarray) -> np.ndarray:
+    """(T,) distance between a body point carried by the estimated motions and the same point
+    in truth, per frame: the true origin at frame 0 (a point of the body) through every
+    estimated motion up to t, against the true origin at t. The drift is its last value."""
+    p = np.append(truth_poses[0, :3, 3], 1.0)
+    out = [0.0]
+    for D, G in zip(relative, truth_poses[1:]):
+        p = D @ p
+        out.append(float(1000.0 * np.linalg.norm(p[:3] - G[:3, 3])))
+    return np.asarray(out)
+
+
 def _median(x: np.ndarray) -> float | None:
     return float(np.median(x)) if len(x) else None
 

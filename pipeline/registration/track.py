@@ -134,6 +134,8 @@ def track_clouds(clouds: list[np.ndarray], params: TrajectoryParams,
         raise TrajectoryError(
             f"{where}: the manipulated object's cloud has fewer than {min_pts} points in every "
             "frame (check the masks and depth of this episode, or trajectories.gate.min_points)")
+    if params.reference == "model":
+        return _track_model(clouds, usable, params, registrar)
     relative = np.tile(np.eye(4), (n - 1, 1, 1))
     fitness = np.zeros(n - 1)
     rmse = np.full(n - 1, np.inf)
@@ -164,6 +166,22 @@ def track_clouds(clouds: list[np.ndarray], params: TrajectoryParams,
         moved.append(rigid(r.T @ moved[t]))
         # a step that needed a retry (a jump, a stop) says nothing about the velocity
         last = r.T if not flagged[t] else np.eye(4)
+    return _from_relative(clouds, usable, relative, fitness, rmse, flagged, recovered, methods)
+
+
+def _track_model(clouds, usable, params, registrar) -> Trajectory:
+    from pipeline.registration.model_track import track_to_model
+
+    poses, fitness, rmse, flagged, recovered, methods = track_to_model(clouds, usable, params, registrar)
+    first = next(i for i, ok in enumerate(usable) if ok)
+    relative = np.stack([rigid(poses[t + 1] @ inverse(poses[t])) if t >= first else np.eye(4)
+                         for t in range(len(poses) - 1)])
+    return _from_relative(clouds, usable, relative, fitness, rmse, flagged, recovered, methods)
+
+
+def _from_relative(clouds, usable, relative, fitness, rmse, flagged, recovered, methods) -> Trajectory:
+    """Poses from the motions: the object frame at the first usable cloud's centroid."""
+    n = len(clouds)
     first = next(i for i, ok in enumerate(usable) if ok)
     poses = np.empty((n, 4, 4))
     poses[first] = make_T(np.eye(3), clouds[first].mean(axis=0))

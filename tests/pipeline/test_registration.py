@@ -52,7 +52,7 @@ def moving_object(T: int, seed: int = 0, n: int = 3000, noise: float = 0.0005, j
 
 def test_point_to_plane_recovers_known_motion():
     clouds, poses = moving_object(12)
-    traj = track_clouds(clouds, TrajectoryParams(method="icp_point_to_plane"))
+    traj = track_clouds(clouds, TrajectoryParams(method="icp_point_to_plane", reference="previous"))
     rot, trans = step_errors(traj.relative, poses)
     assert rot.max() < 0.2 and trans.max() < 0.5, (rot.max(), trans.max())
     assert not traj.flagged.any()
@@ -67,14 +67,14 @@ def test_point_to_plane_recovers_known_motion():
 @pytest.mark.parametrize("method", ["icp_point_to_point", "kiss_icp"])
 def test_other_methods_track_too(method):
     clouds, poses = moving_object(8, seed=1)
-    traj = track_clouds(clouds, TrajectoryParams(method=method))
+    traj = track_clouds(clouds, TrajectoryParams(method=method, reference="previous"))
     rot, trans = step_errors(traj.relative, poses)
     assert np.median(rot) < 1.0 and np.median(trans) < 1.0, (method, rot, trans)
 
 
 def test_large_jump_fails_the_gate_and_global_registration_recovers_it():
     clouds, poses = moving_object(6, seed=2, jump_at=3)
-    params = TrajectoryParams()
+    params = TrajectoryParams(reference="previous")
     # the local registration alone, from the warm start, does not explain the jump
     local = make_registrar(params)(clouds[3], clouds[4], np.eye(4))
     assert not passes_gate(local, clouds[3], params)
@@ -99,7 +99,7 @@ def test_unrecoverable_step_stays_flagged():
 def test_frames_without_points_are_carried_and_flagged():
     clouds, poses = moving_object(6, seed=4)
     clouds[2] = clouds[2][:5]  # the hand hid the object
-    traj = track_clouds(clouds, TrajectoryParams())
+    traj = track_clouds(clouds, TrajectoryParams(reference="previous"))
     assert traj.flagged[1] and traj.flagged[2] and traj.methods[1] == "carried"
     with pytest.raises(TrajectoryError, match="fewer than 30 points in every frame"):
         track_clouds([c[:5] for c in clouds], TrajectoryParams(), where="episode X")
