@@ -49,8 +49,10 @@ test: install
 
 demo: install
 	@git rev-parse --git-dir >/dev/null 2>&1 || { echo "make demo needs a git checkout (DVC tracks params and metrics with git)"; exit 1; }
-	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/dvc repro
-	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m stages.summary
+	@start=$$(date +%s); \
+	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/dvc repro || exit 1; \
+	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m stages.summary || exit 1; \
+	s=$$(( $$(date +%s) - start )); echo "make demo: $$((s / 60)) min $$((s % 60)) s wall time (dvc repro + summary; stages DVC found cached cost nothing)"
 
 bench: install
 	@mkdir -p bench

@@ -1,4 +1,5 @@
-"""Depth accuracy against the simulator's truth: AbsRel, RMSE (mm), valid fraction, scale error.
+"""Depth accuracy against the simulator's truth: AbsRel, RMSE (mm), valid fraction, scale error,
+and the median error and valid fraction on the manipulated object's own pixels (truth label 1).
 
 All figures are computed on the pixels where truth is valid (finite, > 0 and within the depth
 range the backends report: far background beyond `max_depth_m` is not scored). AbsRel and
@@ -13,7 +14,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-DEPTH_METRIC_KEYS = ("abs_rel", "rmse_mm", "median_abs_err_mm", "valid_fraction", "scale_err_pct")
+DEPTH_METRIC_KEYS = ("abs_rel", "rmse_mm", "median_abs_err_mm", "valid_fraction", "scale_err_pct",
+                     "object_median_abs_err_mm", "object_valid_fraction")
+MANIPULATED_LABEL = 1  # truth segmentation: 1 is the manipulated object
 
 
 def _truth_valid(truth: np.ndarray, max_depth_m: float | None) -> np.ndarray:
@@ -59,18 +62,20 @@ def scale_error_pct(pred: np.ndarray, truth: np.ndarray, max_depth_m: float | No
     return float(100.0 * abs(np.median(ratio) - 1.0))
 
 
-def read_truth_depth(episode, cameras: Sequence[str], frame_indices: Sequence[int] | None = None):
-    """Truth z-depth (camera, T, H, W) in the given camera order, or None without truth."""
+def read_truth_depth(episode, cameras: Sequence[str], frame_indices: Sequence[int] | None = None,
+                     name: str = "depth"):
+    """Truth z-depth (camera, T, H, W) in the given camera order, or None without truth
+    (`name="segmentation"`: the truth labels, the same way)."""
     if not episode.has_truth:
         return None
     from pipeline.store import open_zarr
 
     g = open_zarr(episode.truth_path)
-    if "depth" not in g:
+    if name not in g:
         return None
     stored = g.attrs.get("cameras")
     order = [list(stored).index(c) for c in cameras] if stored else list(range(len(cameras)))
-    arr = g["depth"]
+    arr = g[name]
     data = arr[...] if frame_indices is None else arr[:, list(frame_indices)]
     return np.asarray(data)[order]
 
@@ -84,4 +89,11 @@ def episode_depth_metrics(depth: np.ndarray, episode, cameras: Sequence[str], up
         return {k: None for k in DEPTH_METRIC_KEYS}
     out = depth_metrics(depth, truth, max_depth_m)
     out["scale_err_pct"] = scale_error_pct(depth, truth, max_depth_m) if up_to_scale else None
+    out["object_median_abs_err_mm"] = out["object_valid_fraction"] = None
+    seg = read_truth_depth(episode, cameras, frame_indices, name="segmentation")
+    if seg is not None and seg.shape == truth.shape and (seg == MANIPULATED_LABEL).any():
+        # on the manipulated object's own pixels: the figure the object cloud depends on
+        on = seg == MANIPULATED_LABEL
+        obj = depth_metrics(depth[on], truth[on], max_depth_m)
+        out["object_median_abs_err_mm"], out["object_valid_fraction"] = obj["median_abs_err_mm"], obj["valid_fraction"]
     return out

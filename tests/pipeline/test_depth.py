@@ -240,6 +240,10 @@ def test_depth_stage_writes_artifacts_and_metrics(tmp_path):
     assert attrs["scale"] is None and attrs["flagged_frames"] == []
     assert metrics["rmse_mm"] is not None and metrics["valid_fraction"] > 0.5
     assert metrics["scale_err_pct"] is None  # stereo is metric: no scale to check
+    # the manipulated object's own pixels (truth label 1) get their own figures
+    assert 0 < metrics["object_valid_fraction"] <= 1 and metrics["object_median_abs_err_mm"] >= 0
+    truth_metrics = depth_stage.run(task_dir, tmp_path / "truth_depth", DepthParams(backend="truth"), workers=1)
+    assert truth_metrics["object_valid_fraction"] == 1.0 and truth_metrics["object_median_abs_err_mm"] < 0.1
     json.dumps(metrics)
     before = read_manifest(out / "000000.zarr")
     again = depth_stage.run(task_dir, out, params, workers=1)  # fresh: skipped, same metrics
