@@ -12,6 +12,8 @@ stages:
         - stages/simulate.py
         - pipeline/formats.py
         - ${item.source}   # `sim` for a simulated task, else the folder of recordings
+        - pipeline/video.py
+        - pipeline/geometry
       params:
         - tasks.${key}
         - simulate
@@ -29,6 +31,9 @@ stages:
         - pipeline/depth
         - pipeline/geometry
         - pipeline/store.py
+        - pipeline/__init__.py
+        - pipeline/formats.py
+        - pipeline/video.py
       params:
         - depth
       outs:
@@ -48,6 +53,10 @@ stages:
         - stages/common.py
         - pipeline/masks
         - pipeline/store.py
+        - pipeline/__init__.py
+        - pipeline/formats.py
+        - pipeline/geometry
+        - pipeline/video.py
       params:
         - masks
       outs:
@@ -69,6 +78,10 @@ stages:
         - stages/common.py
         - pipeline/clouds
         - pipeline/geometry
+        - pipeline/__init__.py
+        - pipeline/depth
+        - pipeline/formats.py
+        - pipeline/video.py
       params:
         - clouds
       outs:
@@ -88,6 +101,10 @@ stages:
         - stages/trajectories.py
         - stages/common.py
         - pipeline/registration
+        - pipeline/__init__.py
+        - pipeline/formats.py
+        - pipeline/geometry
+        - pipeline/video.py
       params:
         - trajectories
       outs:
@@ -103,6 +120,9 @@ stages:
     deps:
       - sim/tactile
       - stages/tactile_corpus.py
+      - pipeline/geometry/se3.py
+      - pipeline/tactile/config.py
+      - pipeline/tactile/flow.py
     params:
       - tactile_corpus
       - tactile_sensor
@@ -153,6 +173,10 @@ stages:
         - stages/tactile_flow.py
         - stages/common.py
         - pipeline/tactile
+        - pipeline/__init__.py
+        - pipeline/formats.py
+        - pipeline/geometry
+        - pipeline/video.py
       params:
         - tactile_flow
       outs:
@@ -173,6 +197,10 @@ stages:
         - stages/tactile_forces.py
         - stages/common.py
         - pipeline/tactile
+        - pipeline/__init__.py
+        - pipeline/formats.py
+        - pipeline/geometry
+        - pipeline/video.py
       params:
         - tactile_forces
       outs:
@@ -187,6 +215,12 @@ stages:
     deps:
       - data/tactile_forces/weight_sort
       - stages/tactile_forces.py
+      - stages/common.py
+      - pipeline/__init__.py
+      - pipeline/formats.py
+      - pipeline/geometry
+      - pipeline/tactile
+      - pipeline/video.py
     metrics:
       - metrics/tactile/weight_separation.json:
           cache: false
@@ -279,6 +313,9 @@ stages:
         - ocra_train/lerobot_export.py
         - ocra_policy/observation.py
         - pipeline/lerobot.py
+        - pipeline/actions.py
+        - pipeline/formats.py
+        - pipeline/geometry
       params:
         - export_lerobot
       outs:

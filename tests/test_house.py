@@ -165,10 +165,11 @@ PLUMBING = {"pipeline.config", "pipeline.executor", "pipeline.executor_base", "p
             "pipeline.progress", "pipeline.store", "pipeline.tasks", "pipeline.validate", "ocra"}
 
 
-# The stages whose deps are checked: the learning half and evaluation (a change to perception,
-# tactile or policy code re-runs them). The perception stages' deps name their own package
-# and leave out formats/video/geometry: adding them would re-run every stage once for nothing.
-CHECKED_STAGES = ("tactile_pretrain", "dataset", "train", "export", "evaluate")
+# Every stage's deps are checked: a change to any code a stage imports (other than plumbing)
+# re-runs it, and DVC's hashes then decide what downstream re-runs.
+CHECKED_STAGES = ("simulate", "depth", "masks", "clouds", "trajectories", "tactile_flow", "tactile_forces", "tactile_corpus",
+                  "tactile_force_model", "tactile_pretrain", "weight_separation", "dataset", "train", "export", "evaluate",
+                  "export_lerobot")
 
 
 def _stage_code_deps() -> list[tuple[str, str, list[str]]]:

@@ -31,7 +31,7 @@ import numpy as np
 from pipeline.geometry.se3 import inverse
 from pipeline.registration.config import TrajectoryParams
 from pipeline.registration.registrars import Registrar, Registration, rigid
-from pipeline.registration.track import _global_then_refine, passes_gate, register_step
+from pipeline.registration.gate import _global_then_refine, passes_gate, register_step
 
 
 class VoxelModel:

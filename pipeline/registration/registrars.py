@@ -39,9 +39,21 @@ class Registrar(Protocol):
         ...
 
 
-def _cloud(points: np.ndarray):
+def open3d_single_threaded():
+    """open3d, limited to one thread in this process. Open3D runs its loops on TBB, which
+    OMP_NUM_THREADS doesn't reach, and its reductions (ICP's normal equations, fitness and
+    RMSE) add the threads' partial sums in whatever order they finish: the same clouds gave
+    poses ~1e-12 mm apart from run to run, so no two trajectory artifacts had the same bytes.
+    One thread sums in one order; the executor already runs one episode per core."""
     import open3d as o3d
 
+    if o3d.utility.get_max_threads() != 1:
+        o3d.utility.set_max_threads(1)
+    return o3d
+
+
+def _cloud(points: np.ndarray):
+    o3d = open3d_single_threaded()
     pc = o3d.geometry.PointCloud()
     pc.points = o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64))
     return pc
@@ -58,7 +70,7 @@ def rigid(T: np.ndarray) -> np.ndarray:
 
 
 def _normals(points: np.ndarray, radius: float, max_nn: int = 30) -> np.ndarray:
-    import open3d as o3d
+    o3d = open3d_single_threaded()
 
     pc = _cloud(points)
     pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=radius, max_nn=max_nn))
@@ -102,7 +114,7 @@ class Open3dPointToPlane:
         self.p = params
 
     def _kernel(self):
-        import open3d as o3d
+        o3d = open3d_single_threaded()
 
         reg = o3d.pipelines.registration
         k = self.p.kernel
@@ -113,8 +125,7 @@ class Open3dPointToPlane:
         return reg.L2Loss()
 
     def __call__(self, source, target, init) -> Registration:
-        import open3d as o3d
-
+        o3d = open3d_single_threaded()
         reg = o3d.pipelines.registration
         src = _cloud(_downsample(source, self.p.voxel_m))
         tgt = _cloud(_downsample(target, self.p.voxel_m))
@@ -213,7 +224,7 @@ class KissIcpRegistrar:
 
 def fpfh(points: np.ndarray, g: GlobalRegistrationParams) -> tuple[np.ndarray, np.ndarray]:
     """Voxel-downsampled points (K, 3) and their FPFH descriptors (K, 33)."""
-    import open3d as o3d
+    o3d = open3d_single_threaded()
 
     pc = _cloud(points).voxel_down_sample(g.voxel_m)
     pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=g.normal_radius_m, max_nn=30))

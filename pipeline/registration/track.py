@@ -24,10 +24,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.geometry.se3 import inverse, make_T, rotation_distance_deg
+from pipeline.geometry.se3 import inverse, make_T
 from pipeline.registration.config import TrajectoryParams
-from pipeline.registration.registrars import (Registrar, Registration, global_registration,
-                                              make_registrar, rigid)
+from pipeline.registration.gate import passes_gate, register_step
+from pipeline.registration.model_track import track_to_model
+from pipeline.registration.registrars import Registrar, Registration, make_registrar, rigid
+
+__all__ = ["Trajectory", "TrajectoryError", "manipulated_points", "passes_gate", "register_step", "track_clouds"]
 
 MANIPULATED_LABEL = 1
 
@@ -56,53 +59,6 @@ def manipulated_points(object_cloud: np.ndarray, n_valid: np.ndarray | None = No
         keep = (np.rint(frame[:, 3]) == MANIPULATED_LABEL) & np.isfinite(frame[:, :3]).all(axis=1)
         out.append(frame[keep, :3].astype(np.float64))
     return out
-
-
-def passes_gate(r: Registration, source: np.ndarray, params: TrajectoryParams,
-                check_motion: bool = True) -> bool:
-    """Fitness and inlier RMSE good enough; with `check_motion`, also a plausible motion for
-    one frame (a local registration that moves this far has slid off, not followed). A
-    global registration is judged by fitness and RMSE only: it is the one that may find a
-    real jump, e.g. after the hand hid the object for a while."""
-    g = params.gate
-    ok = r.fitness >= g.min_fitness and r.inlier_rmse <= g.max_inlier_rmse_m
-    if ok and check_motion:
-        c = source.mean(axis=0)
-        moved = np.linalg.norm(r.T[:3, :3] @ c + r.T[:3, 3] - c)  # how far the object centre moves
-        turned = rotation_distance_deg(r.T, np.eye(4))
-        ok = moved <= g.max_step_translation_m and turned <= g.max_step_rotation_deg
-    return bool(ok)
-
-
-def _better(a: Registration, b: Registration) -> Registration:
-    """The more trustworthy of two failing candidates: more inliers, then tighter ones."""
-    return a if (a.fitness, -a.inlier_rmse) >= (b.fitness, -b.inlier_rmse) else b
-
-
-def register_step(source: np.ndarray, target: np.ndarray, init: np.ndarray,
-                  registrar: Registrar, params: TrajectoryParams) -> tuple[Registration, bool, bool]:
-    """(kept registration, flagged, recovered) for one step."""
-    first = registrar(source, target, init)
-    if passes_gate(first, source, params):
-        return first, False, False
-    best = first
-    retries = []  # (attempt, whether it is local and so must also move plausibly)
-    if not np.allclose(init, np.eye(4)):
-        retries.append((lambda: registrar(source, target, np.eye(4)), True))
-    retries.append((lambda: _global_then_refine(source, target, registrar, params), False))
-    for retry, local in retries:
-        r = retry()
-        if passes_gate(r, source, params, check_motion=local):
-            return r, True, True
-        best = _better(best, r)
-    return best, True, False
-
-
-def _global_then_refine(source, target, registrar, params) -> Registration:
-    coarse = global_registration(source, target, params.global_registration, params.max_correspondence_m)
-    fine = registrar(source, target, coarse.T)
-    fine.method = f"fpfh_ransac+{fine.method}"
-    return fine
 
 
 def _via_keyframe(clouds, keyframe: int, t: int, moved: list[np.ndarray], init: np.ndarray,
@@ -170,8 +126,6 @@ def track_clouds(clouds: list[np.ndarray], params: TrajectoryParams,
 
 
 def _track_model(clouds, usable, params, registrar) -> Trajectory:
-    from pipeline.registration.model_track import track_to_model
-
     poses, fitness, rmse, flagged, recovered, methods = track_to_model(clouds, usable, params, registrar)
     first = next(i for i, ok in enumerate(usable) if ok)
     relative = np.stack([rigid(poses[t + 1] @ inverse(poses[t])) if t >= first else np.eye(4)

@@ -50,6 +50,19 @@ def moving_object(T: int, seed: int = 0, n: int = 3000, noise: float = 0.0005, j
     return clouds, poses
 
 
+def test_two_runs_on_the_same_clouds_give_the_same_bits():
+    """Open3D is held to one thread (its TBB reductions otherwise sum in a varying order and the
+    poses moved by ~1e-12 mm between runs); the artifacts must be byte-identical."""
+    import open3d as o3d
+
+    clouds, _ = moving_object(8, n=6000)
+    runs = [track_clouds(clouds, TrajectoryParams(method="icp_point_to_plane")) for _ in range(3)]
+    assert o3d.utility.get_max_threads() == 1
+    for other in runs[1:]:
+        for name in ("relative", "poses", "fitness", "inlier_rmse"):
+            assert getattr(other, name).tobytes() == getattr(runs[0], name).tobytes(), name
+
+
 def test_point_to_plane_recovers_known_motion():
     clouds, poses = moving_object(12)
     traj = track_clouds(clouds, TrajectoryParams(method="icp_point_to_plane", reference="previous"))

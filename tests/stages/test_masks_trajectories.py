@@ -72,6 +72,12 @@ def test_trajectories_with_truth_depth_and_masks(stack_task, tmp_path):
         assert arrays[k].shape == (89,)
     assert arrays["flagged"].dtype == bool
     assert np.allclose(arrays["poses"][1:], arrays["relative"] @ arrays["poses"][:-1], atol=1e-6)
+    # a second run of the step on the same clouds: the same arrays, bit for bit
+    trajectories.run(stack_task, tmp_path / "traj_again", TrajectoryParams(), workers=1, clouds_dir=tmp_path / "clouds")
+    again, _ = read_zarr(tmp_path / "traj_again" / "000000.zarr")
+    assert sorted(again) == sorted(arrays)
+    for k in arrays:
+        assert again[k].tobytes() == arrays[k].tobytes(), k
 
 
 def test_trajectories_need_the_clouds(stack_task, tmp_path):
