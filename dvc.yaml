@@ -12,8 +12,6 @@ stages:
         - stages/simulate.py
         - pipeline/formats.py
         - ${item.source}   # `sim` for a simulated task, else the folder of recordings
-        - pipeline/video.py
-        - pipeline/geometry
       params:
         - tasks.${key}
         - simulate
@@ -120,9 +118,6 @@ stages:
     deps:
       - sim/tactile
       - stages/tactile_corpus.py
-      - pipeline/geometry/se3.py
-      - pipeline/tactile/config.py
-      - pipeline/tactile/flow.py
     params:
       - tactile_corpus
       - tactile_sensor
