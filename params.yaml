@@ -309,6 +309,7 @@ train:
   eval_stride: 2
   threads: 0
   workers: null
+  nproc: 1  # DDP processes per variant (torchrun, gloo; docs/scale.md); the total batch stays batch_size
   variants:
     default: [ours]
     stack: [ours, dp_rgb, dp_wo_oc]

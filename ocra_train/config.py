@@ -65,6 +65,10 @@ class TrainParams:
     # variants trained at once, one process each; null = one per core (OCRA_WORKERS overrides).
     # Small networks use one core each far better than two cores together.
     workers: int | None = None
+    # data-parallel processes per variant (ocra_train.distributed: torchrun, DDP over gloo); the
+    # total batch stays batch_size. 1 = one process (the default); a run launched by torchrun
+    # takes torchrun's WORLD_SIZE instead
+    nproc: int = 1
     # fraction of training windows reflected through the world's x = 0 plane, per task name
     # ("default" for the others); 0 = off. Only for x-symmetric tasks (ocra_train.augment);
     # every variant alike (images flipped with the cameras swapped, the pads swapped)
@@ -83,6 +87,10 @@ class TrainParams:
             raise ValueError("steps, batch_size and lr must be positive")
         if "default" not in self.variants:
             raise ValueError("variants needs a 'default' entry")
+        if self.nproc < 1:
+            raise ValueError(f"nproc: data-parallel processes, must be >= 1, got {self.nproc}")
+        if self.batch_size % self.nproc:
+            raise ValueError(f"batch_size: {self.batch_size} must split evenly over nproc = {self.nproc} processes")
         if self.workers is not None and self.workers < 1:
             raise ValueError(f"workers: must be >= 1 or null, got {self.workers}")
         if "default" not in self.mirror_x:

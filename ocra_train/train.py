@@ -22,6 +22,7 @@ import math
 import os
 import shutil
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,7 @@ from ocra_train.augment import TACTILE_FEATURES_MIRRORED, mirror_camera_pairs, m
 from ocra_train.checkpoint import load_checkpoint, save_checkpoint
 from ocra_policy.weights import EMA_NAME, NORMALIZER_NAME, WEIGHTS_NAME, save_weights
 from ocra_train.config import TrainParams
+from ocra_train.distributed import World, barrier, check_batch, global_loss, loss_function, rank_rows, step_seed, world_from_env
 from ocra_policy.config import PolicyConfig, PolicyParams, variant_policy
 from ocra_policy.normalize import Normalizer
 from ocra_policy.observation import ACTION, MOTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE, TACTILE_FEATURES, TACTILE_TOTALS
@@ -166,7 +168,7 @@ def make_optimizer(policy: DiffusionPolicy, params: list, train: TrainParams) ->
 def run_hash(config: PolicyConfig, train: TrainParams, dataset_path: Path, encoder: Path | None = None) -> str:
     """What a finished run is reused for: its config, the train params that change the result,
     the dataset and, for variants that start from it, the pretrained tactile encoder."""
-    skip = ("variants", "mirror_x", "threads", "workers", "checkpoint_every")
+    skip = ("variants", "mirror_x", "threads", "workers", "checkpoint_every", "nproc")
     tp = {k: v for k, v in train.__dict__.items() if k not in skip}
     mirror = mirror_fraction(config, train)
     if mirror > 0:  # only this run's own fraction: a run without it keeps its hash
@@ -222,11 +224,15 @@ def train_variant(
     task: str,
     variant: str,
     rig=None,
+    world: World | None = None,
 ) -> dict:
     """Train `variant` (a name in ocra_policy.config.VARIANTS); returns summary.json's content.
-    `rig`: the task's rig, for mirroring an RGB variant's cameras (default: raw/<task>/rig.json)."""
+    `rig`: the task's rig, for mirroring an RGB variant's cameras (default: raw/<task>/rig.json).
+    `world`: the data-parallel processes (ocra_train.distributed; default: torchrun's, or one)."""
     dataset_path, out_dir = Path(dataset_path), Path(out_dir)
-    torch.set_num_threads(train.threads or os.cpu_count() or 1)
+    world = world or world_from_env()
+    check_batch(train.batch_size, world)
+    torch.set_num_threads(train.threads or max(1, (os.cpu_count() or 1) // world.size))
     t_start, cpu_start = time.perf_counter(), time.process_time()
     _, attrs = open_dataset(dataset_path)
     config = policy_config(variant_policy(policy_params, variant), attrs, task, variant)
@@ -239,9 +245,7 @@ def train_variant(
     ds_train = PolicyDataset(dataset_path, "train", keys, config.horizon, config.n_obs_steps, config.n_action_steps)
     ds_val = PolicyDataset(dataset_path, "val", keys, config.horizon, config.n_obs_steps, config.n_action_steps, share=ds_train)
     mirror = mirror_fraction(config, train)
-    camera_pairs = camera_mirror_pairs(config, mirror, rig)
     extra = frozen_tactile_features(policy, config, ds_train, ds_val, mirror)
-    val_extra = {k: v for k, v in extra.items() if k != TACTILE_FEATURES_MIRRORED}
     params = [p for p in policy.parameters() if p.requires_grad]
     opt = make_optimizer(policy, params, train)
     ema = EMA(policy, train.ema_power, train.ema_max_decay)
@@ -249,50 +253,88 @@ def train_variant(
     state = load_checkpoint(ckpt_dir, policy, ema.model, opt, rh) or {
         "run_hash": rh, "step": 0, "train_loss": [], "val_loss": [], "wall_s": 0.0, "cpu_s": 0.0
     }
-    start_step, wall_before, cpu_before = state["step"], state["wall_s"], state.get("cpu_s", 0.0)
-    policy.train()
-    window_losses: list[float] = []
-    with progress_bar(f"train {task}/{variant}", total=train.steps) as advance:
-        advance(start_step)
-        for step in range(start_step, train.steps):
-            torch.manual_seed(train.seed * 1_000_003 + step)
-            for g in opt.param_groups:
-                g["lr"] = train.lr * g["lr_scale"] * lr_factor(step, train.warmup_steps, train.steps)
-            batch = ds_train.batch(_batch_rows(len(ds_train), train.batch_size, train.seed, step), extra)
-            if mirror > 0:
-                batch = mirror_x(batch, torch.rand(len(batch[ACTION])) < mirror, camera_pairs)
-            batch.pop(TACTILE_FEATURES_MIRRORED, None)
-            loss = policy.compute_loss(batch)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(params, 1.0)
-            opt.step()
-            ema.update(step + 1)
-            window_losses.append(loss.item())
-            done_steps = step + 1
-            if done_steps % train.log_every == 0 or done_steps == train.steps:
-                state["train_loss"].append([done_steps, float(np.mean(window_losses))])
-                window_losses = []
-            if done_steps % train.val_every == 0 or done_steps == train.steps:
-                vl = validation_loss(ema.model, ds_val, val_extra, train.seed)
-                if vl is not None:
-                    state["val_loss"].append([done_steps, vl])
-            if done_steps % train.checkpoint_every == 0 and done_steps < train.steps:
-                state.update(step=done_steps, wall_s=wall_before + time.perf_counter() - t_start,
-                             cpu_s=cpu_before + time.process_time() - cpu_start)
-                save_checkpoint(ckpt_dir, policy, ema.model, opt, state)
-            advance()
+    wall_before, cpu_before = state["wall_s"], state.get("cpu_s", 0.0)
+
+    def save(done_steps: int) -> None:
+        state.update(step=done_steps, wall_s=wall_before + time.perf_counter() - t_start,
+                     cpu_s=cpu_before + time.process_time() - cpu_start)
+        save_checkpoint(ckpt_dir, policy, ema.model, opt, state)
+
+    loop = _Loop(policy, ema, opt, params, ds_train, ds_val, extra, mirror, camera_mirror_pairs(config, mirror, rig), world)
+    loop.run(train, state, save, f"train {task}/{variant}")
     wall = wall_before + time.perf_counter() - t_start  # across resumed sessions
     # CPU seconds of this process: on a shared machine wall time also counts other jobs
     cpu = cpu_before + time.process_time() - cpu_start
-    save_run(out_dir, config, policy, ema.model, state, f"{task} / {variant}")
     summary = {"run_hash": rh, "task": task, "variant": variant, "steps": train.steps, "train_wall_s": wall,
                "train_cpu_s": cpu, "threads": torch.get_num_threads(), **_final_losses(state),
                "train_windows": len(ds_train), "val_windows": len(ds_val), "alpha": _resfilm_alpha(ema.model),
                "train_loss": state["train_loss"], "val_loss": state["val_loss"]}
-    store.write_json_metrics(done, summary)
-    shutil.rmtree(ckpt_dir, ignore_errors=True)
+    if world.size > 1:  # one process's summary stays as it was
+        summary["processes"] = world.size
+    if world.main:
+        save_run(out_dir, config, policy, ema.model, state, f"{task} / {variant}")
+        store.write_json_metrics(done, summary)
+        shutil.rmtree(ckpt_dir, ignore_errors=True)
+    barrier(world)  # every rank returns once the run folder is complete
     return summary
+
+
+@dataclass
+class _Loop:
+    """The optimisation steps of one run (on this rank of `world`)."""
+
+    policy: DiffusionPolicy
+    ema: EMA
+    opt: torch.optim.Optimizer
+    params: list
+    ds_train: PolicyDataset
+    ds_val: PolicyDataset
+    extra: dict
+    mirror: float
+    camera_pairs: dict | None
+    world: World
+
+    def step(self, train: TrainParams, step: int, loss_fn) -> float:
+        """One optimiser step; returns the global batch's loss."""
+        torch.manual_seed(step_seed(train.seed, step, self.world))
+        for g in self.opt.param_groups:
+            g["lr"] = train.lr * g["lr_scale"] * lr_factor(step, train.warmup_steps, train.steps)
+        rows, weight = rank_rows(_batch_rows(len(self.ds_train), train.batch_size, train.seed, step), self.world)
+        batch = self.ds_train.batch(rows, self.extra)
+        if self.mirror > 0:
+            batch = mirror_x(batch, torch.rand(len(batch[ACTION])) < self.mirror, self.camera_pairs)
+        batch.pop(TACTILE_FEATURES_MIRRORED, None)
+        loss = loss_fn(batch)
+        if weight != 1.0:  # an uneven split: this rank's share of the global mean
+            loss = loss * weight
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.params, 1.0)
+        self.opt.step()
+        self.ema.update(step + 1)
+        return global_loss(loss.item(), self.world)
+
+    def run(self, train: TrainParams, state: dict, save, desc: str) -> None:
+        """Steps state["step"] .. train.steps, logging into `state`; `save(steps)` checkpoints (rank 0)."""
+        val_extra = {k: v for k, v in self.extra.items() if k != TACTILE_FEATURES_MIRRORED}
+        loss_fn = loss_function(self.policy, self.world)
+        self.policy.train()
+        window_losses: list[float] = []
+        with progress_bar(desc, total=train.steps) as advance:
+            advance(state["step"])
+            for step in range(state["step"], train.steps):
+                window_losses.append(self.step(train, step, loss_fn))
+                done_steps = step + 1
+                if done_steps % train.log_every == 0 or done_steps == train.steps:
+                    state["train_loss"].append([done_steps, float(np.mean(window_losses))])
+                    window_losses = []
+                if self.world.main and (done_steps % train.val_every == 0 or done_steps == train.steps):
+                    vl = validation_loss(self.ema.model, self.ds_val, val_extra, train.seed)
+                    if vl is not None:
+                        state["val_loss"].append([done_steps, vl])
+                if self.world.main and done_steps % train.checkpoint_every == 0 and done_steps < train.steps:
+                    save(done_steps)
+                advance()
 
 
 def save_run(out_dir: Path, config: PolicyConfig, policy: DiffusionPolicy, ema_model: DiffusionPolicy,

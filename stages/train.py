@@ -4,7 +4,8 @@
 
 Reads data/dataset/<task>.zarr (and policy.tactile_encoder for tactile variants). Writes
 models/<task>/train/<variant>/ (ocra_train/train.py; persistent, so a killed run resumes from
-its last checkpoint; variants train in parallel, one process per core: `train.workers`),
+its last checkpoint; variants train in parallel, one process per core: `train.workers`, or
+one after another, each over `train.nproc` DDP processes: ocra_train/distributed.py),
 metrics/train/<task>.json keyed by variant {action_trans_err_mm,
 action_rot_err_deg, action_force_err_n, train_wall_s, ...} on the held-out episodes, and
 plots/train/<task>/<variant>.csv + loss.png (DVC plots).
@@ -60,16 +61,20 @@ class VariantJob:
     variant: str
 
 
-def train_and_evaluate(job: VariantJob) -> tuple[dict, dict]:
-    """Train one variant (or find it trained) and evaluate it offline; runs in a worker process."""
+def train_job(job: VariantJob) -> dict:
     from ocra_train.train import train_variant
 
-    summary = train_variant(job.dataset, job.run_dir, job.policy, job.train, job.task, job.variant)
-    return summary, evaluate_variant(job.run_dir, job.dataset, job.train.eval_stride)
+    return train_variant(job.dataset, job.run_dir, job.policy, job.train, job.task, job.variant)
+
+
+def train_and_evaluate(job: VariantJob) -> tuple[dict, dict]:
+    """Train one variant (or find it trained) and evaluate it offline; runs in a worker process."""
+    return train_job(job), evaluate_variant(job.run_dir, job.dataset, job.train.eval_stride)
 
 
 def run(task: str, dataset: Path, out_dir: Path, metrics_file: Path, plots: Path,
         policy=None, train=None, variants: list[str] | None = None) -> dict:
+    from ocra_train.distributed import barrier, world_from_env
     from ocra_train.train import plot_losses
     from pipeline.executor import default_workers, run_map
 
@@ -77,14 +82,23 @@ def run(task: str, dataset: Path, out_dir: Path, metrics_file: Path, plots: Path
     train = train if train is not None else load_section("train")
     names = variants or train.variants_for(task)
     out_dir, plots = Path(out_dir), Path(plots)
-    if variants is None and out_dir.is_dir():  # the output mirrors the params list
+    world = world_from_env()
+    if world.main and variants is None and out_dir.is_dir():  # the output mirrors the params list
         for stale in out_dir.iterdir():
             if stale.is_dir() and stale.name not in names:
                 shutil.rmtree(stale)
-    workers = min(train.workers or default_workers(), len(names))
-    per_variant = dataclasses.replace(train, threads=train.threads or max(1, (os.cpu_count() or 1) // workers))
-    jobs = [VariantJob(Path(dataset), out_dir / name, policy, per_variant, task, name) for name in names]
-    done = run_map(train_and_evaluate, jobs, workers=workers, desc=f"train {task}: variants")
+    barrier(world)
+    if world.size > 1:  # data-parallel: every rank trains each variant in turn, rank 0 evaluates
+        per_variant = dataclasses.replace(train, threads=train.threads or max(1, (os.cpu_count() or 1) // world.size))
+        jobs = [VariantJob(Path(dataset), out_dir / name, policy, per_variant, task, name) for name in names]
+        done = [train_and_evaluate(job) if world.main else (train_job(job), {}) for job in jobs]
+        if not world.main:
+            return {}
+    else:
+        workers = min(train.workers or default_workers(), len(names))
+        per_variant = dataclasses.replace(train, threads=train.threads or max(1, (os.cpu_count() or 1) // workers))
+        jobs = [VariantJob(Path(dataset), out_dir / name, policy, per_variant, task, name) for name in names]
+        done = run_map(train_and_evaluate, jobs, workers=workers, desc=f"train {task}: variants")
     results, curves = {}, {}
     for name, (summary, errors) in zip(names, done):
         results[name] = {**{k: errors.get(k) for k in METRIC_KEYS[:3]}, "train_wall_s": summary["train_wall_s"],
@@ -102,11 +116,16 @@ def run(task: str, dataset: Path, out_dir: Path, metrics_file: Path, plots: Path
 def main(task: str = typer.Option(..., help="task name from params.yaml"),
          variant: list[str] = typer.Option(None, help="train only these variants (default: train.variants)")) -> None:
     try:
+        nproc = load_section("train").nproc
+        if nproc > 1 and "WORLD_SIZE" not in os.environ:  # train.nproc: run this stage under torchrun
+            from ocra_train.distributed import relaunch
+
+            raise SystemExit(relaunch(nproc, "stages.train", ["--task", task, *[a for v in variant or [] for a in ("--variant", v)]]))
         results = run(task, dataset_path(task), train_dir(task), metrics_path(STAGE, task), plots_dir(task),
                       variants=variant or None)
     except (ParamsError, FileNotFoundError, ValueError) as e:
         raise SystemExit(f"error: {e}") from None
-    for name, m in results.items():
+    for name, m in results.items():  # empty on the ranks other than 0
         print(f"{task}/{name}: trans {m['action_trans_err_mm']:.3g} mm, rot {m['action_rot_err_deg']:.3g} deg, "
               f"force {m['action_force_err_n']:.3g} N, trained in {m['train_wall_s']:.0f} s"
               if m.get("action_trans_err_mm") is not None else f"{task}/{name}: no held-out episodes", file=sys.stderr)
