@@ -1,0 +1,164 @@
+"""`ocra bench scale`: what one task's pipeline costs as its number of episodes grows (docs/scale.md).
+
+In a temporary copy of the repository (code, params, dvc.yaml and the shared models the stages
+read; its own DVC cache, never the shared one) with one simulated task, for each size in
+`episodes` every stage of `stages` runs from scratch through `dvc repro --single-item`, timed
+per stage (a Python process with its imports, DVC's checks, the work). After the largest size
+one episode is added and the per-episode stages re-run: `incremental_fraction` = those seconds
+/ the same stages' seconds at the largest size from scratch (a slight overestimate of the
+fraction against N + 1 from scratch). Each stage gets a least-squares line
+seconds = intercept + slope * episodes, its R^2, and the log-log slope between the two largest
+sizes (1 = linear; more = worse than linear).
+
+    ocra bench scale --json F --arg episodes=[6,12,24,48] --arg duration=4.5 --arg train_steps=100
+
+Returns {episodes: [...], stage_seconds: {stage: [...]}, incremental_fraction, fits: {stage:
+{...}}, add_one_seconds: {stage: s}, ...}. The building blocks (clone_repo, set_task_size,
+repro_stage) are also .ci/incremental_episodes.py's.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+COPY = ["pyproject.toml", "params.yaml", "dvc.yaml", ".dvcignore", ".gitignore",
+        "pipeline", "stages", "sim", "ocra", "ocra_train", "ocra_policy", "deploy"]
+# shared models the per-task stages read (DVC outputs of the shared stages): copied when present
+MODELS = {"tactile_forces": "models/tactile_force", "train": "models/tactile_encoder"}
+PER_EPISODE = ["depth", "masks", "clouds", "trajectories", "tactile_flow", "tactile_forces"]
+ALL_STAGES = ["simulate", *PER_EPISODE, "dataset", "train"]
+QUICK_STAGES = ["simulate", "depth", "masks", "clouds", "trajectories", "tactile_flow"]  # no shared models
+TASK = "stack"
+DVC = str(Path(sys.executable).with_name("dvc"))
+
+
+def run_cmd(cmd: list[str], cwd: Path) -> None:
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", OCRA_QUIET="1")
+    res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env)
+    if res.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed in {cwd}:\n{res.stdout[-4000:]}\n{res.stderr[-4000:]}")
+
+
+def clone_repo(dest: Path, episodes: int, duration: float, stages: list[str] = ALL_STAGES,
+               train_steps: int = 100, task: str = TASK) -> None:
+    """The repository's code and params in `dest` (a git + DVC repo of its own), the task at
+    `episodes` episodes of `duration` s, and the shared models that `stages` read."""
+    for name in COPY:
+        src = ROOT / name
+        if src.is_dir():
+            shutil.copytree(src, dest / name, ignore=shutil.ignore_patterns("__pycache__", "tmp", "cache"))
+        elif src.exists():
+            shutil.copy2(src, dest / name)
+    (dest / ".dvc").mkdir()  # config only: config.local may point at a shared cache
+    shutil.copy2(ROOT / ".dvc" / "config", dest / ".dvc" / "config")
+    for stage, model in MODELS.items():
+        if stage in stages:
+            if not (ROOT / model).is_dir():
+                raise SystemExit(f"{ROOT / model}: missing; the {stage} stage reads it "
+                                 f"(`dvc checkout {model}` or `dvc repro {Path(model).name}`)")
+            shutil.copytree(ROOT / model, dest / model)
+    set_task_size(dest, episodes, duration, train_steps, task)
+    git = ["git", "-c", "user.email=ci@ocra", "-c", "user.name=ci"]
+    for cmd in (["git", "init", "-q"], git + ["add", "-A"], git + ["commit", "-qm", "clone"]):
+        run_cmd(cmd, dest)
+
+
+def set_task_size(repo: Path, episodes: int, duration: float, train_steps: int = 100, task: str = TASK) -> None:
+    """params.yaml: only `task`, at `episodes` of `duration` s; train runs `train_steps` steps of Ours."""
+    params = yaml.safe_load((repo / "params.yaml").read_text())
+    params["tasks"] = {task: {**params["tasks"][task], "episodes": episodes}}
+    params["simulate"]["duration_s"] = {task: duration}
+    params["train"].update(steps=train_steps, variants={**params["train"]["variants"], task: ["ours"]})
+    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+
+
+def stage_out(repo: Path, stage: str, task: str = TASK) -> Path:
+    if stage == "simulate":
+        return repo / "data" / "raw" / task
+    if stage == "dataset":
+        return repo / "data" / "dataset" / f"{task}.zarr"
+    if stage == "train":
+        return repo / "models" / task / "train"
+    return repo / "data" / stage / task
+
+
+def repro_stage(repo: Path, stage: str, from_scratch: bool = False, task: str = TASK) -> float:
+    """Seconds of `dvc repro --single-item stage@task`; from scratch deletes its output first
+    (--force alone keeps a persistent output, and its episodes would be found fresh)."""
+    t0 = time.perf_counter()
+    out = stage_out(repo, stage, task)
+    if from_scratch and out.exists():
+        shutil.rmtree(out) if out.is_dir() else out.unlink()
+    run_cmd([DVC, "repro", "--single-item", *(["--force"] * from_scratch), f"{stage}@{task}"], repo)
+    return round(time.perf_counter() - t0, 2)
+
+
+def episodes_rewritten(repo: Path, stage: str, since: float, task: str = TASK) -> int:
+    folder = stage_out(repo, stage, task)
+    return sum(1 for p in folder.iterdir() if not p.name.startswith(".") and p.stat().st_mtime > since)
+
+
+def linear_fit(x: list[float], y: list[float]) -> dict:
+    """Least squares y = intercept + slope x, its R^2, and the log-log slope of the last two points."""
+    n = len(x)
+    mx, my = sum(x) / n, sum(y) / n
+    sxx = sum((a - mx) ** 2 for a in x)
+    slope = sum((a - mx) * (b - my) for a, b in zip(x, y)) / sxx if sxx else 0.0
+    intercept = my - slope * mx
+    ss_tot = sum((b - my) ** 2 for b in y)
+    ss_res = sum((b - intercept - slope * a) ** 2 for a, b in zip(x, y))
+    growth = (math.log(y[-1] / y[-2]) / math.log(x[-1] / x[-2])
+              if n >= 2 and min(y[-2:]) > 0 and x[-1] != x[-2] else None)
+    return {"intercept_s": round(intercept, 3), "per_episode_s": round(slope, 4),
+            "r2": round(1 - ss_res / ss_tot, 4) if ss_tot else None,
+            "loglog_slope_last": None if growth is None else round(growth, 3)}
+
+
+def cost_curve(episodes: list[int], duration: float, stages: list[str], train_steps: int,
+               task: str = TASK) -> dict:
+    """Per-stage seconds at each size from scratch, then one episode added to the largest."""
+    sizes = sorted(episodes)
+    per_episode = [s for s in stages if s in PER_EPISODE]
+    seconds: dict[str, list[float]] = {s: [] for s in stages}
+    load: list[float] = []
+    with tempfile.TemporaryDirectory(prefix="ocra-scale-") as tmp:
+        repo = Path(tmp)
+        clone_repo(repo, sizes[0], duration, stages, train_steps, task)
+        for n in sizes:
+            set_task_size(repo, n, duration, train_steps, task)
+            for stage in stages:
+                seconds[stage].append(repro_stage(repo, stage, from_scratch=True, task=task))
+            load.append(round(os.getloadavg()[0], 2))
+        set_task_size(repo, sizes[-1] + 1, duration, train_steps, task)
+        since = time.time()
+        added = {s: repro_stage(repo, s, task=task) for s in ["simulate", *per_episode] if s in stages}
+        rewritten = {s: episodes_rewritten(repo, s, since, task) for s in per_episode}
+    full = sum(seconds[s][-1] for s in per_episode)
+    return {"task": task, "duration_s": duration, "train_steps": train_steps, "episodes": sizes,
+            "stage_seconds": seconds, "fits": {s: linear_fit(sizes, v) for s, v in seconds.items()},
+            "add_one_seconds": added, "episodes_rewritten_by_add": rewritten,
+            "incremental_fraction": round(sum(added[s] for s in per_episode) / full, 3) if full else None,
+            "load_average_1min": load}
+
+
+def bench_scale(quick: bool = False, episodes: list[int] | None = None, duration: float | None = None,
+                train_steps: int | None = None, stages: list[str] | None = None) -> dict:
+    """The cost curve; --quick: 1 and 2 episodes of 2 s through the stages that need no shared model."""
+    if quick:
+        episodes, duration, stages = episodes or [1, 2], duration or 2.0, stages or QUICK_STAGES
+    episodes, stages = episodes or [6, 12, 24, 48], stages or ALL_STAGES
+    unknown = [s for s in stages if s not in ALL_STAGES]
+    if unknown or len(episodes) < 2 or min(episodes) < 1:
+        raise ValueError(f"bench scale: stages from {ALL_STAGES} (got unknown {unknown}), "
+                         f"and two or more sizes >= 1 (got {episodes})")
+    return cost_curve(list(episodes), duration or 4.5, list(stages), 100 if train_steps is None else train_steps)

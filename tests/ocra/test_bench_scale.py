@@ -1,0 +1,40 @@
+"""`ocra bench scale`: the growth fits, the CLI's benchmark options, and a real tiny cost curve."""
+
+from __future__ import annotations
+
+import pytest
+import typer
+
+from ocra.bench.scale import QUICK_STAGES, bench_scale, linear_fit
+from ocra.commands.bench import parse_args
+
+
+def test_linear_fit_recovers_a_line_and_says_how_it_grows():
+    fit = linear_fit([6, 12, 24, 48], [10 + 2 * n for n in (6, 12, 24, 48)])
+    assert fit["intercept_s"] == pytest.approx(10) and fit["per_episode_s"] == pytest.approx(2)
+    assert fit["r2"] == pytest.approx(1.0)
+    assert fit["loglog_slope_last"] == pytest.approx(0.870, abs=1e-3)  # log(106 / 58) / log 2 < 1: the intercept
+    quadratic = linear_fit([6, 12, 24, 48], [n * n for n in (6, 12, 24, 48)])
+    assert quadratic["loglog_slope_last"] == pytest.approx(2.0) and quadratic["r2"] < 1.0
+
+
+def test_benchmark_options_are_checked_against_the_function():
+    assert parse_args(["episodes=[2, 3]", "duration=1.5"], bench_scale) == {"episodes": [2, 3], "duration": 1.5}
+    with pytest.raises(typer.BadParameter, match="KEY one of"):
+        parse_args(["sizes=[2]"], bench_scale)
+    with pytest.raises(ValueError, match="two or more sizes"):
+        bench_scale(episodes=[4])
+    with pytest.raises(ValueError, match="unknown \\['render'\\]"):
+        bench_scale(episodes=[1, 2], stages=["render"])
+
+
+@pytest.mark.slow
+def test_quick_cost_curve_runs_every_stage_at_each_size_and_adds_one_episode():
+    fig = bench_scale(quick=True)
+    assert fig["episodes"] == [1, 2]
+    assert list(fig["stage_seconds"]) == QUICK_STAGES
+    assert all(len(v) == 2 and min(v) > 0 for v in fig["stage_seconds"].values())
+    assert set(fig["fits"]) == set(QUICK_STAGES)
+    # the add re-made exactly the new episode in each per-episode stage
+    assert fig["episodes_rewritten_by_add"] == {s: 1 for s in QUICK_STAGES if s != "simulate"}
+    assert 0 < fig["incremental_fraction"]
