@@ -11,6 +11,7 @@ seconds = intercept + slope * episodes, its R^2, and the log-log slope between t
 sizes (1 = linear; more = worse than linear).
 
     ocra bench scale --json F --arg episodes=[6,12,24,48] --arg duration=4.5 --arg train_steps=100
+    # or one size per run (add_one=false but the largest), joined by ocra.bench.scale.merge
 
 Returns {episodes: [...], stage_seconds: {stage: [...]}, incremental_fraction, fits: {stage:
 {...}}, add_one_seconds: {stage: s}, ...}. The building blocks (clone_repo, set_task_size,
@@ -125,8 +126,8 @@ def linear_fit(x: list[float], y: list[float]) -> dict:
 
 
 def cost_curve(episodes: list[int], duration: float, stages: list[str], train_steps: int,
-               task: str = TASK) -> dict:
-    """Per-stage seconds at each size from scratch, then one episode added to the largest."""
+               task: str = TASK, add_one: bool = True) -> dict:
+    """Per-stage seconds at each size from scratch, then (add_one) one episode added to the largest."""
     sizes = sorted(episodes)
     per_episode = [s for s in stages if s in PER_EPISODE]
     seconds: dict[str, list[float]] = {s: [] for s in stages}
@@ -139,26 +140,48 @@ def cost_curve(episodes: list[int], duration: float, stages: list[str], train_st
             for stage in stages:
                 seconds[stage].append(repro_stage(repo, stage, from_scratch=True, task=task))
             load.append(round(os.getloadavg()[0], 2))
-        set_task_size(repo, sizes[-1] + 1, duration, train_steps, task)
-        since = time.time()
-        added = {s: repro_stage(repo, s, task=task) for s in ["simulate", *per_episode] if s in stages}
-        rewritten = {s: episodes_rewritten(repo, s, since, task) for s in per_episode}
+        added, rewritten = {}, {}
+        if add_one:
+            set_task_size(repo, sizes[-1] + 1, duration, train_steps, task)
+            since = time.time()
+            added = {s: repro_stage(repo, s, task=task) for s in ["simulate", *per_episode] if s in stages}
+            rewritten = {s: episodes_rewritten(repo, s, since, task) for s in per_episode}
+    return summarise({"task": task, "duration_s": duration, "train_steps": train_steps, "episodes": sizes,
+                      "stage_seconds": seconds, "add_one_seconds": added, "episodes_rewritten_by_add": rewritten,
+                      "load_average_1min": load})
+
+
+def summarise(curve: dict) -> dict:
+    """`curve` with each stage's fit (two or more sizes) and incremental_fraction (after an add)."""
+    sizes, seconds, added = curve["episodes"], curve["stage_seconds"], curve["add_one_seconds"]
+    per_episode = [s for s in seconds if s in PER_EPISODE]
     full = sum(seconds[s][-1] for s in per_episode)
-    return {"task": task, "duration_s": duration, "train_steps": train_steps, "episodes": sizes,
-            "stage_seconds": seconds, "fits": {s: linear_fit(sizes, v) for s, v in seconds.items()},
-            "add_one_seconds": added, "episodes_rewritten_by_add": rewritten,
-            "incremental_fraction": round(sum(added[s] for s in per_episode) / full, 3) if full else None,
-            "load_average_1min": load}
+    return {**curve, "fits": {s: linear_fit(sizes, v) for s, v in seconds.items()} if len(sizes) > 1 else {},
+            "incremental_fraction": round(sum(added[s] for s in per_episode) / full, 3) if added and full else None}
+
+
+def merge(parts: list[dict]) -> dict:
+    """One curve from runs at different sizes (each run holds the machine for less time);
+    the add-one figures come from the run with the largest size."""
+    rows = sorted((n, part, i) for part in parts for i, n in enumerate(part["episodes"]))
+    largest = max(parts, key=lambda p: max(p["episodes"]))
+    stages = list(largest["stage_seconds"])
+    return summarise({**{k: largest[k] for k in ("task", "duration_s", "train_steps", "add_one_seconds",
+                                                  "episodes_rewritten_by_add")},
+                      "episodes": [n for n, _, _ in rows],
+                      "stage_seconds": {s: [p["stage_seconds"][s][i] for _, p, i in rows] for s in stages},
+                      "load_average_1min": [p["load_average_1min"][i] for _, p, i in rows]})
 
 
 def bench_scale(quick: bool = False, episodes: list[int] | None = None, duration: float | None = None,
-                train_steps: int | None = None, stages: list[str] | None = None) -> dict:
+                train_steps: int | None = None, stages: list[str] | None = None, add_one: bool = True) -> dict:
     """The cost curve; --quick: 1 and 2 episodes of 2 s through the stages that need no shared model."""
     if quick:
         episodes, duration, stages = episodes or [1, 2], duration or 2.0, stages or QUICK_STAGES
     episodes, stages = episodes or [6, 12, 24, 48], stages or ALL_STAGES
     unknown = [s for s in stages if s not in ALL_STAGES]
-    if unknown or len(episodes) < 2 or min(episodes) < 1:
+    if unknown or not episodes or min(episodes) < 1:
         raise ValueError(f"bench scale: stages from {ALL_STAGES} (got unknown {unknown}), "
-                         f"and two or more sizes >= 1 (got {episodes})")
-    return cost_curve(list(episodes), duration or 4.5, list(stages), 100 if train_steps is None else train_steps)
+                         f"and sizes >= 1 (got {episodes})")
+    return cost_curve(list(episodes), duration or 4.5, list(stages), 100 if train_steps is None else train_steps,
+                      add_one=add_one)

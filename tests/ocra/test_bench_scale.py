@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import typer
 
-from ocra.bench.scale import QUICK_STAGES, bench_scale, linear_fit
+from ocra.bench.scale import QUICK_STAGES, bench_scale, linear_fit, merge
 from ocra.commands.bench import parse_args
 
 
@@ -22,10 +22,23 @@ def test_benchmark_options_are_checked_against_the_function():
     assert parse_args(["episodes=[2, 3]", "duration=1.5"], bench_scale) == {"episodes": [2, 3], "duration": 1.5}
     with pytest.raises(typer.BadParameter, match="KEY one of"):
         parse_args(["sizes=[2]"], bench_scale)
-    with pytest.raises(ValueError, match="two or more sizes"):
-        bench_scale(episodes=[4])
+    with pytest.raises(ValueError, match="sizes >= 1"):
+        bench_scale(episodes=[0, 4])
     with pytest.raises(ValueError, match="unknown \\['render'\\]"):
         bench_scale(episodes=[1, 2], stages=["render"])
+
+
+def test_runs_at_different_sizes_merge_into_one_curve():
+    def part(sizes, secs, added=None):
+        return {"task": "stack", "duration_s": 4.5, "train_steps": 10, "episodes": sizes,
+                "stage_seconds": {"depth": secs, "dataset": secs}, "add_one_seconds": added or {},
+                "episodes_rewritten_by_add": {"depth": 1} if added else {}, "load_average_1min": [1.0] * len(sizes)}
+
+    curve = merge([part([12], [26.0]), part([24], [50.0], {"depth": 5.0}), part([6], [14.0])])
+    assert curve["episodes"] == [6, 12, 24] and curve["stage_seconds"]["depth"] == [14.0, 26.0, 50.0]
+    assert curve["fits"]["depth"]["per_episode_s"] == pytest.approx(2.0)
+    assert curve["incremental_fraction"] == pytest.approx(0.1)  # 5 s of depth's 50 s; dataset is no per-episode stage
+    assert curve["add_one_seconds"] == {"depth": 5.0}
 
 
 @pytest.mark.slow
