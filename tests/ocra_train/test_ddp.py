@@ -1,8 +1,9 @@
 """Data-parallel training (torchrun, DDP over gloo): two real processes finish, write a loadable
-export, resume a one-process checkpoint, and leave one-process training as it was."""
+export, resume a one-process checkpoint, and `train.nproc` launches torchrun from the stage."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -147,3 +148,24 @@ def test_a_one_process_checkpoint_resumes_over_two(two_processes):
     assert [s for s, _ in resumed["train_loss"]] == [s for s, _ in single["train_loss"]]
     load_policy(root / "run_resumed")  # the run folder loads like one process's
 
+
+
+@pytest.mark.slow
+def test_train_nproc_makes_the_stage_launch_torchrun(tmp_path):
+    """`train.nproc: 2` in params.yaml: `python -m stages.train` runs itself under torchrun."""
+    import yaml
+
+    ds = build_synthetic_dataset(tmp_path, "toy", episodes=4, n_frames=16)
+    assert ds == tmp_path / "data" / "dataset" / "toy.zarr"
+    enc = write_tiny_tactile_encoder(tmp_path / "models" / "tactile_encoder")
+    policy = json.loads(json.dumps(dataclasses.asdict(tiny_policy_params(enc))))  # tuples as lists
+    train = json.loads(json.dumps(dataclasses.asdict(tiny_train_params(steps=8, checkpoint_every=4))))
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump({"policy": policy, "train": {**train, "nproc": 2}}))
+    env = {**os.environ, "PYTHONPATH": str(REPO), "OCRA_QUIET": "1", "PYTHONHASHSEED": "0"}
+    env.pop("WORLD_SIZE", None)
+    done = subprocess.run([sys.executable, "-m", "stages.train", "--task", "toy"], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((tmp_path / "models" / "toy" / "train" / "ours" / "summary.json").read_text())
+    assert summary["processes"] == 2 and summary["steps"] == 8
+    assert json.loads((tmp_path / "metrics" / "train" / "toy.json").read_text())["ours"]["action_trans_err_mm"] > 0
