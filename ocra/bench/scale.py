@@ -185,3 +185,34 @@ def bench_scale(quick: bool = False, episodes: list[int] | None = None, duration
                          f"and sizes >= 1 (got {episodes})")
     return cost_curve(list(episodes), duration or 4.5, list(stages), 100 if train_steps is None else train_steps,
                       add_one=add_one)
+
+
+def plot_curve(curve: dict, path: Path) -> Path:
+    """Seconds per stage against episodes (points measured, lines the linear fits), log-log."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from pipeline import store
+
+    sizes = curve["episodes"]
+    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=100)
+    grid = [sizes[0] * (sizes[-1] / sizes[0]) ** (i / 50) for i in range(51)]
+    for i, (stage, secs) in enumerate(curve["stage_seconds"].items()):
+        fit = curve["fits"].get(stage)
+        ax.plot(sizes, secs, "o", color=f"C{i % 10}", label=stage)
+        if fit:
+            ax.plot(grid, [fit["intercept_s"] + fit["per_episode_s"] * n for n in grid], "-", color=f"C{i % 10}", lw=1)
+    ax.set(xscale="log", yscale="log", xlabel="episodes", ylabel="seconds (dvc repro of the stage)",
+           title=f"{curve['task']}: cost per stage ({curve['duration_s']} s episodes); lines: linear fits")
+    ax.set_xticks(sizes, [str(n) for n in sizes])
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with store.atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path

@@ -28,7 +28,7 @@ def test_benchmark_options_are_checked_against_the_function():
         bench_scale(episodes=[1, 2], stages=["render"])
 
 
-def test_runs_at_different_sizes_merge_into_one_curve():
+def test_runs_at_different_sizes_merge_into_one_curve(tmp_path):
     def part(sizes, secs, added=None):
         return {"task": "stack", "duration_s": 4.5, "train_steps": 10, "episodes": sizes,
                 "stage_seconds": {"depth": secs, "dataset": secs}, "add_one_seconds": added or {},
@@ -39,6 +39,10 @@ def test_runs_at_different_sizes_merge_into_one_curve():
     assert curve["fits"]["depth"]["per_episode_s"] == pytest.approx(2.0)
     assert curve["incremental_fraction"] == pytest.approx(0.1)  # 5 s of depth's 50 s; dataset is no per-episode stage
     assert curve["add_one_seconds"] == {"depth": 5.0}
+    from ocra.bench.scale import plot_curve
+
+    png = plot_curve(curve, tmp_path / "curve.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.mark.slow
