@@ -207,6 +207,7 @@ def plot_curve(curve: dict, path: Path) -> Path:
     ax.set(xscale="log", yscale="log", xlabel="episodes", ylabel="seconds (dvc repro of the stage)",
            title=f"{curve['task']}: cost per stage ({curve['duration_s']} s episodes); lines: linear fits")
     ax.set_xticks(sizes, [str(n) for n in sizes])
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
