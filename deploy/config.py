@@ -57,17 +57,24 @@ class HorizonParams:
 
     execute_steps: int | None = None  # None: the policy's own n_action_steps
     playback_speed: float = 0.5
-    # control steps between the observation a chunk is predicted from and the step that starts
-    # executing it; the prediction runs in the background meanwhile (the first `lead` control
-    # steps of the chunk are skipped). With 1 a prediction (~86 ms on 2 cores) must finish
-    # beside one step's perception, and the re-planning steps wait for it; 2 gives it two steps
-    # but plans from older observations: measured, bench p95 128 -> 113 ms, Stack 90 % either
-    # way, Weight Sort (4-action chunks) 100 -> 70 %. Capped so a chunk keeps one action
+    # control steps between the observation a chunk is predicted from and the step it is spliced
+    # in at: the prediction's latency budget (deploy/planner.py). The prediction starts that many
+    # steps before the plan runs out, in a worker thread, and the chunk's first `lead` actions
+    # (then in the past) are skipped; a late one is waited for at that step, so the schedule never
+    # depends on timing. Capped at half a chunk (Weight Sort's 4 actions: 2). Chosen on val
+    # (docs/deploy.md "Re-planning"): 1 kept Stack and Weight Sort's success; 2 plans from older
+    # observations
     replan_lead_steps: int = 1
+    # the prediction worker thread's Linux niceness (0-19): > 0 lets the perception preempt it, so
+    # the step a prediction overlaps keeps its time, at the cost of a slower prediction (a wait
+    # at the splice) when other processes keep the cores busy
+    prediction_nice: int = 0
 
     def __post_init__(self) -> None:
         if self.replan_lead_steps < 1:
             raise ValueError(f"replan_lead_steps: expected >= 1, got {self.replan_lead_steps}")
+        if not 0 <= self.prediction_nice <= 19:
+            raise ValueError(f"prediction_nice: expected 0..19, got {self.prediction_nice}")
         if self.execute_steps is not None and self.execute_steps < 1:
             raise ValueError(f"execute_steps: expected >= 1 or null, got {self.execute_steps}")
         if not 0 < self.playback_speed <= 1:

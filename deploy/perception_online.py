@@ -14,6 +14,8 @@ Nothing here reads simulator truth.
 
 from __future__ import annotations
 
+import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,10 +31,30 @@ from pipeline.masks.classical import ObjectTracker, colour_candidates, colour_wo
 @dataclass
 class PerceivedFrame:
     point_cloud: np.ndarray  # (N, 4) world xyz + label
-    scene_cloud: np.ndarray  # (M, 3)
+    scene_cloud: np.ndarray | None  # (M, 3); None when not asked for (OnlinePerception's scene_cloud)
     manipulated: np.ndarray  # (K, 3) distinct manipulated points
     visible: bool  # enough manipulated points
     labels: np.ndarray  # (C, H, W) uint8
+
+
+class PartTimes:
+    """Wall milliseconds per named part (stereo, masks, clouds, dis, force), summed since the
+    last ``take()``: the runner keeps them per control step for ``ocra bench deploy``."""
+
+    def __init__(self) -> None:
+        self.ms: dict[str, float] = {}
+
+    @contextmanager
+    def part(self, name: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.ms[name] = self.ms.get(name, 0.0) + (time.perf_counter() - t0) * 1000.0
+
+    def take(self) -> dict[str, float]:
+        out, self.ms = self.ms, {}
+        return out
 
 
 class _OnlineTrack:
@@ -52,12 +74,20 @@ class OnlinePerception:
     """Stereo depth + classical masks with tracking + clouds for one set of camera frames."""
 
     def __init__(self, rig: Rig, prompts: Prompts, depth_params=None, mask_params=None, cloud_params=None,
-                 params_path=None) -> None:
+                 params_path=None, scene_cloud: bool = True) -> None:
+        from dataclasses import replace
+
         from pipeline.config import load_section
 
         self.depth_p = depth_params or load_section("depth", params_path)
         self.mask_p = mask_params or load_section("masks", params_path)
         self.cloud_p = cloud_params or load_section("clouds", params_path)
+        # a policy that never reads the scene cloud: back-project one pixel per view for it (its
+        # voxels, outliers and FPS were a third of the clouds' time) and hand out None. The object
+        # cloud is the same either way: it only reads the object params and draws its random
+        # subset first
+        self.scene_cloud = bool(scene_cloud)
+        self._frame_p = self.cloud_p if scene_cloud else replace(self.cloud_p, scene_stride=1 << 16, scene_rgb=False)
         self.rig, self.cams = rig, rig.camera_names
         if len(self.cams) < 2:
             raise ValueError("online stereo needs two rig cameras")
@@ -68,24 +98,30 @@ class OnlinePerception:
         if any(not w for w in self.words):
             raise ValueError(f"online classical masks need a colour word in every prompt, got {prompts}")
         self.tracks = {c: [_OnlineTrack(cp) for _ in self.words] for c in self.cams[:2]}
+        self.times = PartTimes()
 
     def step(self, rgbs: dict[str, np.ndarray], seed: int = 0) -> PerceivedFrame:
         a, b = self.cams[0], self.cams[1]
-        (za, ca), (zb, cb) = self.pair.depth(rgbs[a], rgbs[b])
-        depth = clip_depth_range(np.stack([za, zb])[:, None], self.depth_p)[:, 0]
-        conf = np.where(depth > 0, np.stack([ca, cb]), 0).astype(np.float32)
+        with self.times.part("stereo"):
+            (za, ca), (zb, cb) = self.pair.depth(rgbs[a], rgbs[b])
+            depth = clip_depth_range(np.stack([za, zb])[:, None], self.depth_p)[:, 0]
+            conf = np.where(depth > 0, np.stack([ca, cb]), 0).astype(np.float32)
         cp = self.mask_p.classical
         labels = np.zeros(depth.shape, np.uint8)
-        for c, cam in enumerate((a, b)):
-            hsv = hsv_video(rgbs[cam][None], cp.blur_px)
-            cands = colour_candidates(hsv, self.words, cp)
-            for k in reversed(range(len(cands))):  # the manipulated object wins ties
-                labels[c][self.tracks[cam][k].step(cands[k][0])] = k + 1
+        with self.times.part("masks"):
+            for c, cam in enumerate((a, b)):
+                hsv = hsv_video(rgbs[cam][None], cp.blur_px)
+                cands = colour_candidates(hsv, self.words, cp)
+                for k in reversed(range(len(cands))):  # the manipulated object wins ties
+                    labels[c][self.tracks[cam][k].step(cands[k][0])] = k + 1
         cams = [self.rig.cameras[a], self.rig.cameras[b]]
-        fc = frame_clouds(list(depth), cams, self.cloud_p, labels=list(labels), confidences=list(conf), seed=seed)
+        with self.times.part("clouds"):
+            fc = frame_clouds(list(depth), cams, self._frame_p, labels=list(labels), confidences=list(conf),
+                              seed=seed)
         manip = fc.object_cloud[: fc.n_manipulated, :3].astype(np.float64)
         visible = fc.n_manipulated >= self.cloud_p.min_object_points
-        return PerceivedFrame(fc.object_cloud, fc.scene_cloud, manip, bool(visible), labels)
+        scene = fc.scene_cloud if self.scene_cloud else None
+        return PerceivedFrame(fc.object_cloud, scene, manip, bool(visible), labels)
 
 
 def grasp_centre(points: np.ndarray) -> tuple[np.ndarray, float]:
@@ -111,20 +147,34 @@ class OnlineTactile:
         self.dis = make_dis(flow_params)
         self.reference: dict[str, np.ndarray] = {}
         self.prev: dict[str, np.ndarray] = {}
+        self.times = PartTimes()
 
     def step(self, pad: str, frame: np.ndarray) -> np.ndarray:
+        """One pad's (3, h, w) force field (zeros on its first, reference frame)."""
+        return self.step_pads({pad: frame})[pad]
+
+    def step_pads(self, frames: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Every pad's field for one control step: DIS per pad, then one force-model batch."""
         from pipeline.tactile.flow import pool_flow
 
-        frame = np.ascontiguousarray(frame if frame.ndim == 2 else frame[..., 0])
-        H, W = frame.shape
-        h, w = H // self.cell_px, W // self.cell_px
-        if pad not in self.reference:
-            self.reference[pad] = frame
-            return np.zeros((3, h, w), np.float32)
-        flow = self.dis.calc(self.reference[pad], frame, self.prev.get(pad))
-        self.prev[pad] = flow
-        cells = pool_flow(flow[None], self.cell_px).reshape(1, 2, h, w)
-        return np.asarray(self.force_model.predict(cells), np.float32).reshape(3, h, w)
+        out, cells = {}, {}
+        for pad, frame in frames.items():
+            frame = np.ascontiguousarray(frame if frame.ndim == 2 else frame[..., 0])
+            H, W = frame.shape
+            h, w = H // self.cell_px, W // self.cell_px
+            if pad not in self.reference:
+                self.reference[pad] = frame
+                out[pad] = np.zeros((3, h, w), np.float32)
+                continue
+            with self.times.part("dis"):
+                flow = self.dis.calc(self.reference[pad], frame, self.prev.get(pad))
+                self.prev[pad] = flow
+                cells[pad] = pool_flow(flow[None], self.cell_px)[0]
+        if cells:
+            with self.times.part("force"):
+                fields = np.asarray(self.force_model.predict(np.stack(list(cells.values()))), np.float32)
+            out.update(zip(cells, fields))
+        return {pad: out[pad] for pad in frames}
 
 
 def force_model_or_none(params_path=None):

@@ -67,7 +67,9 @@ class TrialResult:
     step_cpu_ms: list[float] = field(default_factory=list)  # the same in this process's CPU time
     sense_ms: list[float] = field(default_factory=list)  # the adapters' reads (rendering in sim)
     perceive_ms: list[float] = field(default_factory=list)
-    policy_ms: list[float] = field(default_factory=list)
+    policy_ms: list[float] = field(default_factory=list)  # per prediction
+    prediction_wait_ms: list[float] = field(default_factory=list)  # per step: waited for a chunk
+    perceive_parts_ms: dict[str, list[float]] = field(default_factory=dict)  # stereo, masks, ... per step
     frames: list[np.ndarray] = field(default_factory=list)  # (H, C*W, 3) per step, for the video
     events: list[str] = field(default_factory=list)
     grip_feedback: str = "tactile"  # tactile | gripper_force
@@ -99,7 +101,9 @@ class Runner:
         self.rig, self.robot, self.gripper, self.cameras = rig, robot, gripper, cameras
         self.clock = clock or WallClock()
         self.seed, self.record_video = int(seed), record_video
-        self.perception = perception or OnlinePerception(rig, prompts)
+        from ocra_policy.observation import SCENE_CLOUD
+
+        self.perception = perception or OnlinePerception(rig, prompts, scene_cloud=SCENE_CLOUD in self.cfg.input_keys)
         self.T_world_base = np.asarray(rig.T_world_robot_base if rig.T_world_robot_base is not None else np.eye(4))
         self.o2g = ObjectToGripper(self.T_world_base)
         self.safety = SafetyMonitor(self.p.safety, self.p.force)
@@ -118,7 +122,7 @@ class Runner:
         self.planner = ChunkPlanner(policy, self.o2g, self.p.horizon, self.p.rate_hz, data_fps, self.seed, async_replan)
         self.release_rule = ReleaseRule(self.spec.release, self.p.release, self.touch)
         self.result = TrialResult(grip_feedback="tactile" if self.touch else "gripper_force",
-                                  policy_ms=self.planner.policy_ms)
+                                  policy_ms=self.planner.policy_ms, prediction_wait_ms=self.planner.wait_ms)
         self._T_world_object0: np.ndarray | None = None
         self._last_target: np.ndarray | None = None
 
@@ -144,8 +148,10 @@ class Runner:
         obs["sense_cpu_ms"] = (time.process_time() - c_read) * 1000.0
         obs["frame"] = self.perception.step(obs["rgb"], seed=self.seed)
         if self.online_tactile is not None:
-            obs["fields"] = {pad: self.online_tactile.step(pad, img) for pad, img in obs["tactile"].items()}
+            obs["fields"] = self.online_tactile.step_pads(obs["tactile"])
         obs["perceive_ms"] = (time.perf_counter() - t_perc) * 1000.0
+        obs["perceive_parts_ms"] = {**self.perception.times.take(),
+                                    **(self.online_tactile.times.take() if self.online_tactile else {})}
         if self.record_video:
             self.result.frames.append(np.concatenate([obs["rgb"][c] for c in self.cameras], axis=1))
         return obs
@@ -169,8 +175,10 @@ class Runner:
         from pipeline.actions import pose_to_state
 
         fr = obs["frame"]
-        step = {POINT_CLOUD: fr.point_cloud, SCENE_CLOUD: fr.scene_cloud,
+        step = {POINT_CLOUD: fr.point_cloud,
                 STATE: pose_to_state(self.object_pose(obs)[None])[0].astype(np.float32)}
+        if fr.scene_cloud is not None:
+            step[SCENE_CLOUD] = fr.scene_cloud
         for c in self.cfg.cameras:
             if c in obs["rgb"]:
                 step[image_key(c)] = obs["rgb"][c]
@@ -318,6 +326,8 @@ class Runner:
                 r.step_cpu_ms.append((time.process_time() - c0) * 1000.0 - obs["sense_cpu_ms"])
                 r.sense_ms.append(obs["sense_ms"])
                 r.perceive_ms.append(obs["perceive_ms"])
+                for part, ms in obs["perceive_parts_ms"].items():
+                    r.perceive_parts_ms.setdefault(part, []).append(ms)
                 r.steps += 1
                 self.planner.step = r.steps
                 if done:

@@ -46,7 +46,8 @@ from pipeline.tasks import TaskSpec, frozen_dir, load_tasks, metrics_path, task_
 
 STAGE = "evaluate"
 OUTCOMES = ("success", "process_failure", "outcome_failure")
-SERIES = ("step_ms", "step_cpu_ms", "perceive_ms", "policy_ms")  # per step; not written to trials.json
+# per step (per prediction for policy_ms); not written to trials.json
+SERIES = ("step_ms", "step_cpu_ms", "perceive_ms", "policy_ms", "prediction_wait_ms", "perceive_parts_ms")
 
 
 def reports_dir(task: str, folder: str = STAGE) -> Path:
@@ -139,11 +140,17 @@ def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim
             "control_step_cpu_ms_p95": float(np.percentile(cpu, 95)),
             "perceive_ms_p50": _p50(res.perceive_ms), "policy_ms_p50": _p50(res.policy_ms),
             "sense_ms_p50": _p50(res.sense_ms), "step_ms": list(res.step_ms), "step_cpu_ms": list(res.step_cpu_ms),
-            "perceive_ms": list(res.perceive_ms), "policy_ms": list(res.policy_ms), "events": res.events, "placed": verdict["placed"]}
+            "perceive_ms": list(res.perceive_ms), "policy_ms": list(res.policy_ms),
+            "prediction_wait_ms": list(res.prediction_wait_ms), "perceive_parts_ms": dict(res.perceive_parts_ms),
+            "prediction_wait_ms_p95": _p(res.prediction_wait_ms, 95), "events": res.events, "placed": verdict["placed"]}
 
 
 def _p50(x) -> float | None:
-    return float(np.percentile(x, 50)) if len(x) else None
+    return _p(x, 50)
+
+
+def _p(x, q) -> float | None:
+    return float(np.percentile(x, q)) if len(x) else None
 
 
 def summarize(trials: list[dict], split: str) -> dict:

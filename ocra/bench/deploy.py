@@ -9,7 +9,14 @@ The policy is the frozen export models/stack/frozen/ours when it exists, else a 
 initialised policy of the default config without tactile input (``policy_source`` says
 which). Torch threads: 1 (the loop is sequential; on 2 shared cores more threads only contend)
 unless OCRA_BENCH_THREADS says otherwise. ``*_cpu_ms_*``: the same steps in this process's CPU
-time, the figure to compare on a busy machine.
+time (the prediction worker's included), the figure to compare on a busy machine.
+
+The loop is params.yaml's ``deploy`` section; ``OCRA_BENCH_SET="deploy.horizon.replan_lead_steps=1"``
+(comma-separated dotted keys, YAML values) times another one in the same machine state.
+``prediction_wait_ms_p95``: how long a control step waited for a prediction (a step that splices
+a chunk that is still running, or predicts synchronously: the first step of each trial).
+``perceive_<part>_ms_p50``: the online perception's parts per step (stereo depth, masks,
+clouds; the pads' DIS flow and force U-Net, both pads together).
 """
 
 from __future__ import annotations
@@ -18,18 +25,21 @@ import os
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 FROZEN = Path("models") / "stack" / "frozen" / "ours"
 
 
 def bench_deploy(quick: bool = False) -> dict:
     import torch
 
-    from deploy.config import DeployParams, EvaluateParams
+    from deploy.config import EvaluateParams
     from deploy.runner import load_frozen
     from ocra_policy.random_export import write_random_policy
     from stages.evaluate import run_trial
 
     torch.set_num_threads(int(os.environ.get("OCRA_BENCH_THREADS", "1")))
+    deploy_params = _deploy_params(os.environ.get("OCRA_BENCH_SET", ""))
     with tempfile.TemporaryDirectory() as tmp:
         if (FROZEN / "config.json").is_file():
             policy, source = load_frozen(FROZEN), f"frozen export {FROZEN}"
@@ -44,18 +54,38 @@ def bench_deploy(quick: bool = False) -> dict:
         ev = EvaluateParams(trials=1, max_trial_s=4.0 if quick else 12.0, video=False)
         want, trials = (15 if quick else 60), []
         for i in range(6):  # a random policy may trip a safety stop early: collect enough steps
-            trials.append(run_trial("stack", policy, 100_000 + i, ev, DeployParams(), force_model=force_model))
+            trials.append(run_trial("stack", policy, 100_000 + i, ev, deploy_params, force_model=force_model))
             if sum(t["steps"] for t in trials) >= want:
                 break
     step = np.concatenate([t["step_ms"] for t in trials])
     cpu = np.concatenate([t["step_cpu_ms"] for t in trials])
     perc = np.concatenate([t["perceive_ms"] for t in trials])
     pol = np.concatenate([t["policy_ms"] for t in trials])
-    return {"control_step_ms_p50": _p(step, 50), "control_step_ms_p95": _p(step, 95),
-            "control_step_cpu_ms_p50": _p(cpu, 50), "control_step_cpu_ms_p95": _p(cpu, 95),
-            "perceive_ms_p50": _p(perc, 50), "policy_predict_ms_p50": _p(pol, 50),
-            "steps": int(len(step)), "trials": len(trials), "policy_source": source,
-            "grip_feedback": trials[0]["grip_feedback"], "load_average_1min": os.getloadavg()[0]}
+    wait = np.concatenate([t["prediction_wait_ms"] for t in trials])
+    fig = {"control_step_ms_p50": _p(step, 50), "control_step_ms_p95": _p(step, 95),
+           "control_step_cpu_ms_p50": _p(cpu, 50), "control_step_cpu_ms_p95": _p(cpu, 95),
+           "prediction_wait_ms_p95": _p(wait, 95), "prediction_wait_ms_max": _p(wait, 100),
+           "steps_waiting_over_5ms": int((wait > 5.0).sum()),
+           "perceive_ms_p50": _p(perc, 50), "policy_predict_ms_p50": _p(pol, 50)}
+    parts = trials[0]["perceive_parts_ms"]
+    for part in parts:
+        fig[f"perceive_{part}_ms_p50"] = _p(np.concatenate([t["perceive_parts_ms"][part] for t in trials]), 50)
+    fig.update({"replan_lead_steps": deploy_params.horizon.replan_lead_steps, "torch_threads": torch.get_num_threads(),
+                "steps": int(len(step)), "trials": len(trials), "policy_source": source,
+                "grip_feedback": trials[0]["grip_feedback"], "load_average_1min": os.getloadavg()[0]})
+    return fig
+
+
+def _deploy_params(settings: str):
+    """params.yaml's deploy section with `key=value,key=value` dotted overrides (YAML values)."""
+    import yaml
+
+    from pipeline.config import load_section
+
+    pairs = [kv.split("=", 1) for kv in settings.split(",") if kv.strip()]
+    if any(len(kv) != 2 for kv in pairs):
+        raise ValueError(f"OCRA_BENCH_SET: expected key=value[,key=value], got {settings!r}")
+    return load_section("deploy", overrides={k.strip(): yaml.safe_load(v) for k, v in pairs} or None)
 
 
 def _p(x, q):

@@ -38,3 +38,47 @@ def test_online_track_acquires_once_the_object_shows():
     assert not any(g.any() for g in got[:3])
     expected, _ = track(cands[3:], p)
     np.testing.assert_array_equal(np.stack(got[3:]), expected)
+
+
+def _stack_world():
+    from sim.config import SimConfig
+    from sim.robot_env import RobotWorld
+
+    return RobotWorld("stack", 100_002, SimConfig(distractors=(2, 2)))
+
+
+def test_skipping_the_scene_cloud_leaves_the_object_cloud_as_it_was():
+    """A policy that never reads the scene cloud gets the very object cloud, masks and visibility."""
+    from deploy.config import DeployParams
+    from deploy.interfaces import make_adapter
+    from deploy.perception_online import OnlinePerception
+
+    w = _stack_world()
+    try:
+        rig, p = w.rig(), DeployParams()
+        rgbs = {c: make_adapter("camera", "sim", p, world=w, camera=c).read()[1] for c in rig.camera_names}
+        full = OnlinePerception(rig, w.scene.prompts).step(rgbs, seed=3)
+        lean = OnlinePerception(rig, w.scene.prompts, scene_cloud=False).step(rgbs, seed=3)
+    finally:
+        w.close()
+    assert full.visible and lean.visible and lean.scene_cloud is None and len(full.scene_cloud)
+    np.testing.assert_array_equal(lean.point_cloud, full.point_cloud)
+    np.testing.assert_array_equal(lean.labels, full.labels)
+
+
+def test_both_pads_in_one_force_batch_match_one_pad_at_a_time():
+    from deploy.perception_online import OnlineTactile
+    from pipeline.tactile.force_model import AnalyticForceModel
+
+    rng = np.random.default_rng(0)
+    ref = (rng.random((2, 240, 320)) * 255).astype(np.uint8)
+    moved = np.stack([np.roll(ref[0], 2, axis=1), np.roll(ref[1], -1, axis=0)])
+    model = AnalyticForceModel(0.002, 0.0, 0.0, 0.8)
+    per_pad, batched = OnlineTactile(model, 8), OnlineTactile(model, 8)
+    for frames in (ref, moved):
+        one = {pad: per_pad.step(pad, frames[i]) for i, pad in enumerate(("left", "right"))}
+        both = batched.step_pads({"left": frames[0], "right": frames[1]})
+        assert list(both) == ["left", "right"]
+        for pad in one:
+            np.testing.assert_allclose(both[pad], one[pad], atol=1e-6)
+    assert np.abs(both["left"]).sum() > 0  # the moved frames load the pads

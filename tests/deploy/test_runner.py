@@ -428,35 +428,16 @@ def test_a_good_policy_stacks_the_cup_through_the_whole_loop():
     assert t["completed"] and any("released" in e for e in t["events"])
 
 
-class _NumberedChunks(ScriptedPolicy):
-    """Holds still; action i of every chunk asks for i + 1 newtons, so a plan shows its indices."""
-
-    def predict(self, window, seed=0):
-        a = np.zeros((4, 10), np.float32)
-        a[:, 3:9] = [1, 0, 0, 0, 1, 0]
-        a[:, 9] = np.arange(1, 5)
-        return a
-
-
-def test_replan_lead_skips_the_steps_the_prediction_ran_through(world):
+def test_the_runner_plans_with_the_lead_from_params(world):
+    """Which chunk runs at which step is tests/deploy/test_planner.py's; here: the runner's planner
+    takes deploy.horizon's lead, capped at half a chunk (4 actions at 2 per step: 1)."""
     from deploy.config import DeployParams, HorizonParams
 
-    for lead, first_force in ((1, 2.0), (2, 3.0)):
+    for lead in (1, 2):
         p = DeployParams(horizon=HorizonParams(replan_lead_steps=lead))
-        r = _runner(world, _NumberedChunks(), set(), p)
-        planner = r.planner
-        assert planner.replan_lead == lead and planner.stride == 1
-        r.o2g.record_grasp(np.eye(4), np.eye(4))
-        r.push(r.observe())
-        planner.step = 5
-        planner._start_replan()  # observed at step 5 ...
-        planner.step = 5 + lead
-        planner.plan.clear()
-        planner._next_plan()  # ... used `lead` steps later: those actions are behind the robot already
-        assert [t.grip_force_n for t in planner.plan] == list(np.arange(first_force, 5.0)), lead
-        planner.close()
-    # a chunk keeps at least one action: 4 actions at 2 per step leave room for a lead of 1
+        assert _runner(world, ScriptedPolicy(), set(), p).planner.lead == lead
     p = DeployParams(horizon=HorizonParams(replan_lead_steps=3, playback_speed=1.0))
-    assert _runner(world, _NumberedChunks(), set(), p, data_fps=20.0).planner.replan_lead == 1
+    planner = _runner(world, ScriptedPolicy(), set(), p, data_fps=20.0).planner
+    assert (planner.lead, planner.stride) == (1, 2)
     with pytest.raises(ValueError, match="replan_lead_steps"):
         HorizonParams(replan_lead_steps=0)

@@ -1,0 +1,107 @@
+"""The planner's schedule: which chunk, from which observation, executes at which control step.
+
+The policy here is a test double of the frozen export's predict(window, seed) interface (the
+runner tests in tests/deploy/test_runner.py drive real perception and the simulated robot): its
+chunk encodes the observation it was predicted from and each action's index in the grip force,
+force = 100 * observation + index, so a plan shows exactly where it came from.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from deploy.config import HorizonParams
+from deploy.control import ObjectToGripper
+from deploy.planner import ChunkPlanner
+
+
+class IndexedChunks:
+    """predict() returns n_action_steps actions that hold still; sleeps `delays[call]` first."""
+
+    def __init__(self, n_action_steps: int, delays=()) -> None:
+        from ocra_policy.config import PolicyConfig
+
+        self.config = PolicyConfig(tactile="none", n_obs_steps=2, horizon=16, n_action_steps=n_action_steps)
+        self.delays, self.calls, self.seeds = list(delays), 0, []
+
+    def predict(self, window, seed=0):
+        k, self.calls = self.calls, self.calls + 1
+        self.seeds.append(seed)
+        if k < len(self.delays):
+            time.sleep(self.delays[k])
+        observed = float(window["obs"][-1][0])
+        a = np.zeros((self.config.n_action_steps, 10), np.float32)
+        a[:, 3:9] = [1, 0, 0, 0, 1, 0]
+        a[:, 9] = 100.0 * observed + np.arange(self.config.n_action_steps)
+        return a
+
+    def actions_to_poses(self, T_now, actions):
+        from pipeline.actions import actions_to_poses
+
+        return actions_to_poses(T_now, actions, "relative")
+
+
+def run_schedule(policy, steps: int, async_replan: bool = True, **horizon) -> list[tuple[int, int]]:
+    """(observation, action index) of each control step's target, the way the runner drives it."""
+    o2g = ObjectToGripper(np.eye(4))
+    o2g.record_grasp(np.eye(4), np.eye(4))
+    planner = ChunkPlanner(policy, o2g, HorizonParams(**horizon), rate_hz=10.0, data_fps=20.0, seed=7,
+                           async_replan=async_replan)
+    used = []
+    try:
+        for step in range(steps):
+            planner.step = step
+            planner.push({"obs": np.array([step], np.float32)}, np.eye(4))
+            force = planner.next_target().grip_force_n
+            used.append((int(force // 100), int(round(force % 100))))
+    finally:
+        planner.close()
+    assert len(planner.wait_ms) == steps
+    return used
+
+
+def test_lead_one_replans_the_step_before_the_plan_runs_out():
+    # 8-action chunks, one action per control step (playback 0.5 of 20 fps at 10 Hz)
+    used = run_schedule(IndexedChunks(8), 16, replan_lead_steps=1)
+    # the first chunk is predicted synchronously at step 0 and used whole; the next is observed
+    # at step 7 and spliced in at step 8 from its action 1: 7 actions per chunk from then on
+    assert used[:8] == [(0, i) for i in range(8)]
+    assert used[8:15] == [(7, i) for i in range(1, 8)]
+    assert used[15:] == [(14, 1)]
+
+
+def test_a_longer_lead_starts_the_prediction_as_the_chunk_starts():
+    # lead 4 on 8-action chunks: from the second chunk on each prediction starts the step its
+    # predecessor is spliced in, and the four actions that ran meanwhile are skipped
+    used = run_schedule(IndexedChunks(8), 14, replan_lead_steps=4)
+    assert used[:8] == [(0, i) for i in range(8)]  # the first, synchronous chunk, whole
+    assert used[8:12] == [(4, 4), (4, 5), (4, 6), (4, 7)]
+    assert used[12:] == [(8, 4), (8, 5)]
+
+
+def test_the_lead_takes_at_most_half_a_chunk():
+    policy = IndexedChunks(4)
+    o2g = ObjectToGripper(np.eye(4))
+    planner = ChunkPlanner(policy, o2g, HorizonParams(replan_lead_steps=3), rate_hz=10.0, data_fps=20.0)
+    assert (planner.lead, planner.execute_steps) == (2, 4)
+    planner = ChunkPlanner(policy, o2g, HorizonParams(replan_lead_steps=3), rate_hz=10.0, data_fps=20.0,
+                           async_replan=False)
+    assert (planner.lead, planner.execute_steps) == (0, 4)
+
+
+@pytest.mark.parametrize("lead", [1, 2, 4])
+def test_the_schedule_does_not_depend_on_how_long_a_prediction_takes(lead):
+    """Slow predictions (each longer than the loop's steps here) are waited for at their planned
+    step, never spliced later: the targets, and the seeds each chunk was drawn with, match the
+    instant policy's step for step."""
+    fast, slow = IndexedChunks(8), IndexedChunks(8, delays=[0.0, 0.05, 0.0, 0.08, 0.02, 0.05])
+    assert run_schedule(fast, 20, replan_lead_steps=lead) == run_schedule(slow, 20, replan_lead_steps=lead)
+    assert fast.seeds == slow.seeds and len(fast.seeds) >= 3
+
+
+def test_synchronous_planning_executes_whole_chunks():
+    used = run_schedule(IndexedChunks(4), 9, async_replan=False)
+    assert used == [(0, 0), (0, 1), (0, 2), (0, 3), (4, 0), (4, 1), (4, 2), (4, 3), (8, 0)]
