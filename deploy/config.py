@@ -4,7 +4,7 @@ Every field has a default, so empty sections are valid::
 
     deploy:
       rate_hz: 10
-      horizon: {execute_steps: null, playback_speed: 0.5}   # null: the policy's n_action_steps
+      horizon: {execute_steps: null, playback_speed: 0.5, replan_lead_steps: 2}   # null: n_action_steps
       grip_pid: {kp: 0.2, ki: 2.0, kd: 0.0, feedforward: 0.6}
       force: {min_n: 1.0, max_n: 20.0, ceiling_n: 30.0}
       slip: {friction_coefficient: 0.6, ratio_threshold: 0.8, boost_n: 2.0}
@@ -58,13 +58,16 @@ class HorizonParams:
     execute_steps: int | None = None  # None: the policy's own n_action_steps
     playback_speed: float = 0.5
     # control steps between the observation a chunk is predicted from and the step it is spliced
-    # in at: the prediction's latency budget (deploy/planner.py). The prediction starts that many
-    # steps before the plan runs out, in a worker thread, and the chunk's first `lead` actions
-    # (then in the past) are skipped; a late one is waited for at that step, so the schedule never
-    # depends on timing. Capped at half a chunk (Weight Sort's 4 actions: 2). Chosen on val
-    # (docs/deploy.md "Re-planning"): 1 kept Stack and Weight Sort's success; 2 plans from older
-    # observations
-    replan_lead_steps: int = 1
+    # in at: the prediction's latency budget (deploy/planner.py, docs/deploy.md "Re-planning").
+    # The prediction starts that many steps before the plan runs out, in a worker thread, and the
+    # chunk's first `lead` actions (then in the past) are skipped; a late one is waited for at that
+    # step, so the schedule never depends on timing. 1 gives a prediction one step beside the
+    # perception; 2 gives it two but plans from older observations
+    replan_lead_steps: int = 2
+    # and at most this fraction of a chunk's control steps (at least 1, at most half): measured on
+    # val (20 trials), Stack's 8-action chunks kept 95 % with a lead of 2, Weight Sort's 4-action
+    # chunks fell from 90 % to 50 % with 2 (0.25: Stack 2, Weight Sort 1)
+    max_lead_fraction: float = 0.25
     # the prediction worker thread's Linux niceness (0-19): > 0 lets the perception preempt it, so
     # the step a prediction overlaps keeps its time, at the cost of a slower prediction (a wait
     # at the splice) when other processes keep the cores busy
@@ -73,6 +76,8 @@ class HorizonParams:
     def __post_init__(self) -> None:
         if self.replan_lead_steps < 1:
             raise ValueError(f"replan_lead_steps: expected >= 1, got {self.replan_lead_steps}")
+        if not 0 < self.max_lead_fraction <= 0.5:
+            raise ValueError(f"max_lead_fraction: expected (0, 0.5], got {self.max_lead_fraction}")
         if not 0 <= self.prediction_nice <= 19:
             raise ValueError(f"prediction_nice: expected 0..19, got {self.prediction_nice}")
         if self.execute_steps is not None and self.execute_steps < 1:

@@ -18,8 +18,9 @@ actions, which are then in the past, are skipped. A chunk executes ``execute_ste
 steps (fewer when the skipped ones leave fewer: 8 - lead of an 8-action chunk), and the next
 prediction starts ``lead`` steps before they run out, in a worker thread, while the current
 chunk executes. With lead 4 on an 8-action chunk it starts the very step the current chunk is
-spliced in (the lead is capped at half a chunk so that this always fits). A prediction that is late is waited for at its
-planned step; it is never spliced earlier or later, so which observation a chunk comes from
+spliced in (the lead is capped at half a chunk so that this always fits, and by default at a
+quarter, ``horizon.max_lead_fraction``: skipping more cost short chunks their success on val).
+A prediction that is late is waited for at its planned step; it is never spliced earlier or later, so which observation a chunk comes from
 and which step uses it never depend on how long the prediction took: a simulated trial is the
 same seed for seed on any machine. ``wait_ms`` says, per control step, how long the step waited
 for a prediction (a synchronous prediction counts whole: the first chunk of a trial is one).
@@ -48,9 +49,11 @@ class ChunkPlanner:
         chunk_steps = max(1, self.cfg.n_action_steps // self.stride)  # control steps a chunk covers
         # control steps per chunk, at most what it has left after the skipped ones (_splice)
         self.execute_steps = min(horizon.execute_steps or self.cfg.n_action_steps, self.cfg.n_action_steps)
-        # the budget may take at most half a chunk (what is left of a chunk must cover the next
-        # one's budget) and no more than a chunk executes; 0: synchronous, predict when it runs out
-        self.lead = min(horizon.replan_lead_steps, chunk_steps // 2, self.execute_steps) if async_replan else 0
+        # the budget: at most max_lead_fraction of a chunk (at least one step), at most half of it
+        # (what is left of a chunk must cover the next one's budget) and no more than a chunk
+        # executes; 0: synchronous, predict when the plan runs out
+        lead = min(horizon.replan_lead_steps, max(1, int(chunk_steps * horizon.max_lead_fraction)))
+        self.lead = min(lead, chunk_steps // 2, self.execute_steps) if async_replan else 0
         self.replan_lead = self.lead
         self.history: deque = deque(maxlen=self.cfg.n_obs_steps)
         self.plan: deque = deque()

@@ -51,6 +51,9 @@ def test_nested_values_and_overrides(tmp_path):
         ("deploy: {safety: {object_lost_frames: 0}}", "object_lost_frames"),
         ("deploy: {grip_pid: {anti_windup: none}}", "deploy.grip_pid.anti_windup"),
         ("deploy: {hardware: {jodell: {slave_id: 300}}}", "slave_id"),
+        ("deploy: {horizon: {replan_lead_steps: 0}}", "replan_lead_steps"),
+        ("deploy: {horizon: {prediction_nice: 20}}", "prediction_nice"),
+        ("deploy: {horizon: {max_lead_fraction: 0.75}}", "max_lead_fraction"),
         ("evaluate: {camera_override: {camera: cam0, pos: [0, 0, 1], lookat: [0, 0, 1]}}", "lookat"),
     ],
 )

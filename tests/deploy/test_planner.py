@@ -76,20 +76,24 @@ def test_lead_one_replans_the_step_before_the_plan_runs_out():
 def test_a_longer_lead_starts_the_prediction_as_the_chunk_starts():
     # lead 4 on 8-action chunks: from the second chunk on each prediction starts the step its
     # predecessor is spliced in, and the four actions that ran meanwhile are skipped
-    used = run_schedule(IndexedChunks(8), 14, replan_lead_steps=4)
+    used = run_schedule(IndexedChunks(8), 14, replan_lead_steps=4, max_lead_fraction=0.5)
     assert used[:8] == [(0, i) for i in range(8)]  # the first, synchronous chunk, whole
     assert used[8:12] == [(4, 4), (4, 5), (4, 6), (4, 7)]
     assert used[12:] == [(8, 4), (8, 5)]
 
 
-def test_the_lead_takes_at_most_half_a_chunk():
-    policy = IndexedChunks(4)
-    o2g = ObjectToGripper(np.eye(4))
-    planner = ChunkPlanner(policy, o2g, HorizonParams(replan_lead_steps=3), rate_hz=10.0, data_fps=20.0)
-    assert (planner.lead, planner.execute_steps) == (2, 4)
-    planner = ChunkPlanner(policy, o2g, HorizonParams(replan_lead_steps=3), rate_hz=10.0, data_fps=20.0,
-                           async_replan=False)
-    assert (planner.lead, planner.execute_steps) == (0, 4)
+def _lead(n_action_steps: int, async_replan: bool = True, **horizon) -> tuple[int, int]:
+    planner = ChunkPlanner(IndexedChunks(n_action_steps), ObjectToGripper(np.eye(4)), HorizonParams(**horizon),
+                           rate_hz=10.0, data_fps=20.0, async_replan=async_replan)
+    return planner.lead, planner.execute_steps
+
+
+def test_the_lead_takes_at_most_max_lead_fraction_and_half_a_chunk():
+    assert _lead(8, replan_lead_steps=2) == (2, 8)  # the default quarter of 8 steps
+    assert _lead(4, replan_lead_steps=2) == (1, 4)  # ... of 4 steps; at least one
+    assert _lead(4, replan_lead_steps=3, max_lead_fraction=0.5) == (2, 4)  # never over half
+    assert _lead(8, replan_lead_steps=3, execute_steps=2, max_lead_fraction=0.5) == (2, 2)
+    assert _lead(4, async_replan=False, replan_lead_steps=3) == (0, 4)
 
 
 @pytest.mark.parametrize("lead", [1, 2, 4])
@@ -98,7 +102,8 @@ def test_the_schedule_does_not_depend_on_how_long_a_prediction_takes(lead):
     step, never spliced later: the targets, and the seeds each chunk was drawn with, match the
     instant policy's step for step."""
     fast, slow = IndexedChunks(8), IndexedChunks(8, delays=[0.0, 0.05, 0.0, 0.08, 0.02, 0.05])
-    assert run_schedule(fast, 20, replan_lead_steps=lead) == run_schedule(slow, 20, replan_lead_steps=lead)
+    horizon = {"replan_lead_steps": lead, "max_lead_fraction": 0.5}
+    assert run_schedule(fast, 20, **horizon) == run_schedule(slow, 20, **horizon)
     assert fast.seeds == slow.seeds and len(fast.seeds) >= 3
 
 

@@ -434,9 +434,9 @@ def test_the_runner_plans_with_the_lead_from_params(world):
     from deploy.config import DeployParams, HorizonParams
 
     for lead in (1, 2):
-        p = DeployParams(horizon=HorizonParams(replan_lead_steps=lead))
+        p = DeployParams(horizon=HorizonParams(replan_lead_steps=lead, max_lead_fraction=0.5))
         assert _runner(world, ScriptedPolicy(), set(), p).planner.lead == lead
-    p = DeployParams(horizon=HorizonParams(replan_lead_steps=3, playback_speed=1.0))
+    p = DeployParams(horizon=HorizonParams(replan_lead_steps=3, playback_speed=1.0, max_lead_fraction=0.5))
     planner = _runner(world, ScriptedPolicy(), set(), p, data_fps=20.0).planner
     assert (planner.lead, planner.stride) == (1, 2)
     with pytest.raises(ValueError, match="replan_lead_steps"):
