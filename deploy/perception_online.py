@@ -120,8 +120,8 @@ class OnlinePerception:
                               seed=seed)
         manip = fc.object_cloud[: fc.n_manipulated, :3].astype(np.float64)
         visible = fc.n_manipulated >= self.cloud_p.min_object_points
-        scene = fc.scene_cloud if self.scene_cloud else None
-        return PerceivedFrame(fc.object_cloud, scene, manip, bool(visible), labels)
+        return PerceivedFrame(fc.object_cloud, fc.scene_cloud if self.scene_cloud else None, manip, bool(visible),
+                              labels)
 
 
 def grasp_centre(points: np.ndarray) -> tuple[np.ndarray, float]:
