@@ -57,20 +57,15 @@ class HorizonParams:
 
     execute_steps: int | None = None  # None: the policy's own n_action_steps
     playback_speed: float = 0.5
-    # control steps between the observation a chunk is predicted from and the step it is spliced
-    # in at: the prediction's latency budget (deploy/planner.py, docs/deploy.md "Re-planning").
-    # The prediction starts that many steps before the plan runs out, in a worker thread, and the
-    # chunk's first `lead` actions (then in the past) are skipped; a late one is waited for at that
-    # step, so the schedule never depends on timing. 1 gives a prediction one step beside the
-    # perception; 2 gives it two but plans from older observations
+    # control steps from the observation a chunk is predicted from to the step it is spliced in
+    # at: the prediction's latency budget, its first `lead` actions skipped (deploy/planner.py,
+    # docs/deploy.md "Re-planning"); 2 gives a prediction two steps but plans from older views
     replan_lead_steps: int = 2
-    # and at most this fraction of a chunk's control steps (at least 1, at most half): measured on
-    # val (20 trials), Stack's 8-action chunks kept 95 % with a lead of 2, Weight Sort's 4-action
-    # chunks fell from 90 % to 50 % with 2 (0.25: Stack 2, Weight Sort 1)
+    # at most this fraction of a chunk (at least 1 step, at most half); on val Stack's 8-action
+    # chunks kept 95 % with a lead of 2, Weight Sort's 4 fell 90 -> 50 % (0.25: Stack 2, WS 1)
     max_lead_fraction: float = 0.25
-    # the prediction worker thread's Linux niceness (0-19): > 0 lets the perception preempt it, so
-    # the step a prediction overlaps keeps its time, at the cost of a slower prediction (a wait
-    # at the splice) when other processes keep the cores busy
+    # the prediction thread's Linux niceness (0-19): > 0 lets the perception preempt it, at the
+    # cost of a late prediction (a wait at the splice) when other processes keep the cores busy
     prediction_nice: int = 0
 
     def __post_init__(self) -> None:
