@@ -76,11 +76,17 @@ class TrialResult:
     trace: TrialTrace = field(default_factory=TrialTrace)  # per control step, for `ocra show trial`
 
 
-def load_frozen(path) -> Any:
-    """The frozen export (config.json + safetensors) through the policy's loader, nothing else."""
-    from ocra_policy.load import load_policy
+def load_frozen(path, eager: bool = False) -> Any:
+    """The export's frozen programs (ocra_policy.frozen: torch.export programs, DDIM in plain
+    torch; no model code, no diffusers); ``eager``: the eager policy from the same folder's
+    safetensors (ocra_policy.load), for comparisons. Both have predict, actions_to_poses, config."""
+    if eager:
+        from ocra_policy.load import load_policy
 
-    return load_policy(path)
+        return load_policy(path)
+    from ocra_policy.frozen import load_frozen_policy
+
+    return load_frozen_policy(path)
 
 
 def takes_touch(policy) -> bool:

@@ -38,11 +38,8 @@ from ocra_policy.observation import (
     TACTILE_FEATURES,
     TACTILE_TOTALS,
     image_key,
-    resize_rgb,
 )
-
-# trailing dims of one observation step per key (None: any size)
-_STEP_NDIM = {POINT_CLOUD: 2, SCENE_CLOUD: 2, TACTILE: 4, STATE: 1, TACTILE_FEATURES: 1}
+from ocra_policy.window import eval_point_generator, executed_actions, prepare_window, select_points
 
 
 def _rot6d_to_matrix(r6: torch.Tensor) -> torch.Tensor:
@@ -120,22 +117,14 @@ class DiffusionPolicy(nn.Module):
         ))
         self.normalizer = normalizer
         self.scheduler = make_scheduler(c)
-        # the fixed subset of cloud points used at inference (training draws a fresh one per batch)
-        self._eval_point_seed = 0
 
     # ------------------------------------------------------------------ observation encoding
 
     def _cloud(self, key: str, points: torch.Tensor) -> torch.Tensor:
         """(B, S, N, C) -> (B*S, n, C) normalised, n = config.n_points points."""
         B, S, N, C = points.shape
-        n = self.config.n_points
-        if N > n:
-            gen = None if self.training else torch.Generator().manual_seed(self._eval_point_seed)
-            idx = torch.randperm(N, generator=gen)[:n]
-            points = points[:, :, idx]
-        elif N < n:  # repeat points: max-pooling is unchanged by duplicates
-            points = points[:, :, torch.arange(n) % N]
-        points = self.normalizer.normalize(key, points)
+        gen = None if self.training else eval_point_generator()
+        points = self.normalizer.normalize(key, select_points(points, self.config.n_points, gen))
         return points.reshape(B * S, -1, C)
 
     def _normalize_pad_totals(self, features: torch.Tensor) -> torch.Tensor:
@@ -145,8 +134,11 @@ class DiffusionPolicy(nn.Module):
             raise KeyError(f"the normaliser has no '{TACTILE_TOTALS}' statistics: retrain this checkpoint")
         return torch.cat([features[..., :-n], self.normalizer.normalize(TACTILE_TOTALS, features[..., -n:])], dim=-1)
 
-    def encode_observation(self, batch: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        """Observation window tensors (B, n_obs_steps, ...) -> global condition (B, n_obs * step_dim)."""
+    def encode_observation(self, batch: Mapping[str, torch.Tensor], tactile_features: torch.Tensor | None = None) -> torch.Tensor:
+        """Observation window tensors (B, n_obs_steps, ...) -> global condition (B, n_obs * step_dim).
+
+        `tactile_features` (B * tactile_obs_steps, feature_dim): the tactile encoder's features
+        of the latest steps, given instead of the force fields (the frozen encoder program)."""
         c = self.config
         if c.obs == "rgb":
             feats = []
@@ -167,7 +159,9 @@ class DiffusionPolicy(nn.Module):
             # touch enters the latest `tactile_obs_steps` steps; earlier steps stay vision-only
             # (the ViT is the costliest part of a chunk: ~8 ms per pad-frame on 2 cores)
             k = c.tactile_obs_steps
-            if TACTILE_FEATURES in batch:
+            if tactile_features is not None:
+                f = tactile_features
+            elif TACTILE_FEATURES in batch:
                 f = batch[TACTILE_FEATURES][:, S - k :].reshape(B * k, -1)
             else:
                 tac = batch[TACTILE][:, S - k :]
@@ -217,28 +211,7 @@ class DiffusionPolicy(nn.Module):
 
     def prepare_observation(self, observation: Mapping[str, object]) -> tuple[dict[str, torch.Tensor], bool]:
         """numpy/tensor window (n_obs, ...) or batch (B, n_obs, ...) -> batched tensors; True if batched."""
-        c = self.config
-        out, batched = {}, None
-        for key in c.input_keys:
-            if key not in observation:
-                raise KeyError(f"observation window lacks '{key}' (variant {c.variant} needs {c.input_keys})")
-            v = observation[key]
-            step_ndim = 3 if key.startswith("observation.images.") else _STEP_NDIM[key]
-            arr = v.numpy() if isinstance(v, torch.Tensor) else np.asarray(v)
-            if arr.ndim == step_ndim + 1:
-                arr, is_batched = arr[None], False
-            elif arr.ndim == step_ndim + 2:
-                is_batched = True
-            else:
-                raise ValueError(f"{key}: expected (n_obs_steps, ...) with {step_ndim} step dims, got {arr.shape}")
-            if arr.shape[1] != c.n_obs_steps:
-                raise ValueError(f"{key}: {arr.shape[1]} observation steps, the policy takes {c.n_obs_steps}")
-            batched = is_batched if batched is None else batched
-            if key.startswith("observation.images."):
-                out[key] = torch.from_numpy(np.ascontiguousarray(resize_rgb(arr, c.image_size)))
-            else:
-                out[key] = torch.from_numpy(np.ascontiguousarray(arr, dtype=np.float32))
-        return out, bool(batched)
+        return prepare_window(self.config, observation)
 
     def predict(self, observation: Mapping[str, object], seed: int = 0, generator: torch.Generator | None = None) -> np.ndarray:
         """Action chunk to execute, (n_action_steps, action_dim) float32 in raw units.
@@ -259,9 +232,7 @@ class DiffusionPolicy(nn.Module):
         finally:
             if was_training:
                 self.train()
-        start = self.config.n_obs_steps - 1
-        acts = chunk[:, start : start + self.config.n_action_steps].numpy().astype(np.float32)
-        return acts if batched else acts[0]
+        return executed_actions(chunk, self.config, batched)
 
     def actions_to_poses(self, T_world_object_now, actions) -> tuple[np.ndarray, np.ndarray]:
         """Target object poses (n, 4, 4) and grip forces (n,) for a predicted chunk."""

@@ -49,6 +49,19 @@ def load_vit(kind: str, checkpoint: str | Path, seed: int = 0) -> TactileViT:
     raise ValueError(f"unknown tactile encoder kind {kind!r}")
 
 
+def prepare_force_fields(
+    force_fields: torch.Tensor, cell_mm: float, vit_config: TactileViTConfig
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B, pads, 3, h, w) newtons per cell -> the ViT's input (B, pads, 3, s, s) and each pad's
+    total force (B, pads, 3) in newtons. Any pad resolution: the field is resampled to the ViT's
+    s x s grid here, so the networks (and the frozen encoder program) see one fixed shape."""
+    B, pads = force_fields.shape[:2]
+    c = vit_config
+    x = tactile_input(force_fields.flatten(0, 1), kind=c.input_kind, cell_mm=cell_mm, size=c.image_size, scale=c.input_scale)
+    totals = force_fields.float().sum(dim=(-1, -2))
+    return x.reshape(B, pads, *x.shape[1:]), totals
+
+
 class TactileEncoder(nn.Module):
     """Force fields (B, pads, 3, h, w) in newtons per cell -> features -> (B, out_dim).
 
@@ -101,14 +114,14 @@ class TactileEncoder(nn.Module):
         """(B, pads, 3, h, w) -> (B, pads * (D + 3)): pooled ViT features, then pad totals in newtons."""
         if force_fields.ndim != 5 or force_fields.shape[1] != self.n_pads:
             raise ValueError(f"expected (B, {self.n_pads}, 3, h, w) force fields, got {tuple(force_fields.shape)}")
-        B = force_fields.shape[0]
-        c = self.vit.config
-        x = tactile_input(
-            force_fields.flatten(0, 1), kind=c.input_kind, cell_mm=self.cell_mm, size=c.image_size, scale=c.input_scale
-        )
+        vit_input, totals = prepare_force_fields(force_fields, self.cell_mm, self.vit.config)
         with torch.set_grad_enabled(self.trainable and torch.is_grad_enabled()):
-            f = self.vit(x)
-        totals = force_fields.float().sum(dim=(-1, -2))  # (B, pads, 3)
+            return self.features(vit_input, totals)
+
+    def features(self, vit_input: torch.Tensor, totals: torch.Tensor) -> torch.Tensor:
+        """`prepare_force_fields` output (B, pads, 3, s, s) + (B, pads, 3) -> (B, pads * (D + 3))."""
+        B = vit_input.shape[0]
+        f = self.vit(vit_input.flatten(0, 1))
         return torch.cat([f.reshape(B, -1), totals.reshape(B, -1)], dim=-1)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
