@@ -4,7 +4,10 @@
 
 models/<task>/train/<variant>/ -> models/<task>/frozen/<variant>/ {config.json,
 model.safetensors (EMA weights unless export.use_ema is false), normalizer.safetensors,
-manifest.json}. Deploy loads one with `ocra_train.load_policy(path)`.
+encoder.pt2 + denoiser.pt2 + programs.json (the torch.export programs deploy runs), manifest.json
+(with the programs' sizes and hashes and their largest action difference from the eager policy)}.
+Deploy loads one with `deploy.runner.load_frozen(path)` (ocra_policy.load_frozen_policy: no
+training code, no diffusers); `ocra_policy.load_policy(path)` loads the eager policy.
 """
 
 from __future__ import annotations

@@ -7,7 +7,10 @@ safety -> robot command, timed by deploy.runner.Runner itself on a simulated Sta
 
 The policy is the frozen export models/stack/frozen/ours when it exists, else a randomly
 initialised policy of the default config without tactile input (``policy_source`` says
-which). Torch threads: 1 (the loop is sequential; on 2 shared cores more threads only contend)
+which), loaded as the frozen programs (ocra_policy.frozen), or as the eager policy with
+OCRA_BENCH_EAGER=1; ``policy_load_s`` is its load time in this process (the first load also
+imports torch.export's deserialiser), ``policy_frozen_bytes`` what the frozen runtime reads and
+``policy_folder_bytes`` the whole export folder. Torch threads: 1 (the loop is sequential; on 2 shared cores more threads only contend)
 unless OCRA_BENCH_THREADS says otherwise. ``*_cpu_ms_*``: the same steps in this process's CPU
 time (the prediction worker's included), the figure to compare on a busy machine.
 
@@ -23,6 +26,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +39,7 @@ def bench_deploy(quick: bool = False) -> dict:
 
     from deploy.config import EvaluateParams
     from deploy.runner import load_frozen
+    from ocra_policy.frozen import export_bytes
     from ocra_policy.random_export import write_random_policy
     from stages.evaluate import run_trial
 
@@ -42,10 +47,14 @@ def bench_deploy(quick: bool = False) -> dict:
     deploy_params = _deploy_params(os.environ.get("OCRA_BENCH_SET", ""))
     with tempfile.TemporaryDirectory() as tmp:
         if (FROZEN / "config.json").is_file():
-            policy, source = load_frozen(FROZEN), f"frozen export {FROZEN}"
+            folder, source = FROZEN, f"frozen export {FROZEN}"
         else:
-            policy, source = load_frozen(write_random_policy(Path(tmp) / "ours")), \
+            folder, source = write_random_policy(Path(tmp) / "ours"), \
                 "randomly initialised default config (object cloud + state, no tactile)"
+        eager = os.environ.get("OCRA_BENCH_EAGER") == "1"  # the eager policy instead of the frozen programs
+        t_load = time.perf_counter()
+        policy = load_frozen(folder, eager=eager)
+        load_s, sizes = time.perf_counter() - t_load, export_bytes(folder)
         force_model = None
         if policy.config.uses_tactile:
             from deploy.perception_online import force_model_or_none
@@ -72,7 +81,9 @@ def bench_deploy(quick: bool = False) -> dict:
         fig[f"perceive_{part}_ms_p50"] = _p(np.concatenate([t["perceive_parts_ms"][part] for t in trials]), 50)
     fig.update({"replan_lead_steps": deploy_params.horizon.replan_lead_steps, "torch_threads": torch.get_num_threads(),
                 "steps": int(len(step)), "trials": len(trials), "policy_source": source,
-                "grip_feedback": trials[0]["grip_feedback"], "load_average_1min": os.getloadavg()[0]})
+                "grip_feedback": trials[0]["grip_feedback"], "load_average_1min": os.getloadavg()[0],
+                "policy_runtime": "eager" if eager else "frozen", "policy_load_s": load_s,
+                "policy_frozen_bytes": sizes["frozen_bytes"], "policy_folder_bytes": sizes["folder_bytes"]})
     return fig
 
 

@@ -99,8 +99,12 @@ def test_a_killed_run_resumes_to_the_same_weights(trained, monkeypatch):
 
 def test_export_loads_in_a_fresh_process_with_identical_actions(trained, tmp_path):
     root, ds, *_ = trained
-    out = export_policy(root / "run_a", tmp_path / "frozen")
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "model.safetensors", "normalizer.safetensors"]
+    out = export_policy(root / "run_a", tmp_path / "frozen", manifest={"stage": "export"})
+    assert sorted(p.name for p in out.iterdir()) == ["config.json", "denoiser.pt2", "encoder.pt2", "manifest.json",
+                                                     "model.safetensors", "normalizer.safetensors", "programs.json"]
+    frozen = json.loads((out / "manifest.json").read_text())["frozen"]
+    assert frozen["max_abs_action_diff"] <= 1e-5 and frozen["programs"]["encoder"]["bytes"] > 0
+    assert frozen["folder_bytes"] > frozen["frozen_bytes"] > (out / "model.safetensors").stat().st_size // 2
     policy = load_policy(out)
     c = policy.config
     data = PolicyDataset(ds, "val", [*c.input_keys, ACTION], c.horizon, c.n_obs_steps, c.n_action_steps)
@@ -111,14 +115,16 @@ def test_export_loads_in_a_fresh_process_with_identical_actions(trained, tmp_pat
         import numpy as np, torch
         torch.set_num_threads(1)
         import ocra_train
-        policy = ocra_train.load_policy({str(out)!r})
+        from ocra_policy.frozen import load_frozen_policy
         obs = dict(np.load({str(tmp_path / 'obs.npz')!r}, allow_pickle=False))
-        np.save({str(tmp_path / 'actions.npy')!r}, policy.predict(obs, seed=7))
+        np.save({str(tmp_path / 'eager.npy')!r}, ocra_train.load_policy({str(out)!r}).predict(obs, seed=7))
+        np.save({str(tmp_path / 'frozen.npy')!r}, load_frozen_policy({str(out)!r}).predict(obs, seed=7))
     """)
-    subprocess.run([sys.executable, "-c", script], check=True, cwd=REPO, timeout=60)
-    there = np.load(tmp_path / "actions.npy")
-    np.testing.assert_array_equal(here, there)
-    assert here.shape == (c.n_action_steps, 10)
+    subprocess.run([sys.executable, "-c", script], check=True, cwd=REPO, timeout=120)
+    np.testing.assert_array_equal(here, np.load(tmp_path / "eager.npy"))
+    # the frozen programs on a real dataset window (tactile ViT + ResFiLM): the eager actions
+    np.testing.assert_allclose(np.load(tmp_path / "frozen.npy"), here, rtol=0, atol=1e-6)
+    assert here.shape == (c.n_action_steps, 10) and c.uses_tactile
 
 
 def test_loading_never_unpickles(trained, tmp_path, monkeypatch):
