@@ -6,7 +6,8 @@ config.json + model.safetensors + normalizer.safetensors:
     encoder.pt2     the observation encoder: the window's tensors -> the U-Net's condition (B, G)
                     (cloud, tactile ViT + ResFiLM, RGB, state and motion encoders; the inputs'
                     normalisation inside)
-    denoiser.pt2    the conditional 1-D U-Net: (noisy chunk (B, horizon, A), timestep (B,), condition) -> (B, horizon, A)
+    denoiser.pt2    the conditional 1-D U-Net: (noisy chunk (B, horizon, A), timestep (B,),
+                    condition) -> (B, horizon, A)
     programs.json   file names, sizes and sha256 of both, their inputs, the torch that wrote them,
                     and the check against the eager policy made when they were written
 
@@ -16,7 +17,9 @@ package: the window's conversion (ocra_policy.window, shared with the eager poli
 inference subset of the cloud, the force fields' resampling to the ViT's grid (the programs see
 fixed shapes; only the batch is free, 1..MAX_BATCH), seeded starting noise, DDIM
 (ocra_policy.ddim, no diffusers) and the action's unnormalisation. Nothing here imports
-ocra_train, diffusers or the model classes; loading refuses any pickled entry (program_archive).
+ocra_train, diffusers or ocra_policy.policy (the only model-package code it runs is the tactile
+input's resampling, models.tactile_encoder.prepare_force_fields); loading refuses any pickled
+entry (program_archive).
 """
 
 from __future__ import annotations

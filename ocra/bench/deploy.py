@@ -10,8 +10,8 @@ initialised policy of the default config without tactile input (``policy_source`
 which), loaded as the frozen programs (ocra_policy.frozen), or as the eager policy with
 OCRA_BENCH_EAGER=1; ``policy_load_s`` is its load time in this process (the first load also
 imports torch.export's deserialiser), ``policy_frozen_bytes`` what the frozen runtime reads and
-``policy_folder_bytes`` the whole export folder. Torch threads: 1 (the loop is sequential; on 2 shared cores more threads only contend)
-unless OCRA_BENCH_THREADS says otherwise. ``*_cpu_ms_*``: the same steps in this process's CPU
+``policy_folder_bytes`` the whole export folder. Torch threads: 1 (the loop is sequential; on 2
+shared cores more threads only contend) unless OCRA_BENCH_THREADS says otherwise. ``*_cpu_ms_*``: the same steps in this process's CPU
 time (the prediction worker's included), the figure to compare on a busy machine.
 
 The loop is params.yaml's ``deploy`` section; ``OCRA_BENCH_SET="deploy.horizon.replan_lead_steps=1"``

@@ -105,7 +105,7 @@ def check() -> None:
 
 @app.command("run")
 def run(
-    policy_dir: Path = typer.Argument(..., help="a frozen export (config.json + model.safetensors)"),
+    policy_dir: Path = typer.Argument(..., help="a frozen export folder (encoder.pt2 + denoiser.pt2 + programs.json, ...)"),
     rig: Path = typer.Option(..., help="the real rig's rig.json (cameras, pads, T_world_robot_base)"),
     task: str = typer.Option(None, help="the task in params.yaml whose grasp, release rule and prompts to use"),
     manipulated: str = typer.Option(None, help="text prompt of the object to move (default: the task's)"),
