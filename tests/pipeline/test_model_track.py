@@ -110,11 +110,9 @@ def test_voxel_model_keeps_the_first_points_per_voxel_and_is_bounded():
     assert np.allclose(m.points, pts[[0, 1, 3]])
     assert m.add(pts) == 1  # only the 0.02 voxel had room left
     assert m.add(pts) == 0
-    rng = np.random.default_rng(4)
     clouds, _ = carried(30, seed=4, body=object_surface)
     small = TrajectoryParams(reference="model", model=ObjectModelParams(max_points=500))
     assert track_clouds(clouds, small).poses.shape == (30, 4, 4)
-    assert rng is not None
 
 
 def test_translation_icp_measures_a_shift_without_turning():
