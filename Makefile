@@ -44,8 +44,11 @@ $(STAMP): pyproject.toml requirements.lock
 
 install: sysdeps $(STAMP)
 
+# pytest-xdist: one worker per core (2 on the CI machine halves the suite's wall time); a file's
+# tests stay on one worker so its module fixtures are built once. TEST_WORKERS=0 runs serially.
+TEST_WORKERS ?= auto
 test: install
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 demo: install
 	@git rev-parse --git-dir >/dev/null 2>&1 || { echo "make demo needs a git checkout (DVC tracks params and metrics with git)"; exit 1; }

@@ -112,6 +112,31 @@ stages:
         - metrics/trajectories/${key}.json:
             cache: false
 
+  # truth-free figures a recorded task can be judged by (docs/own-task.md): valid depth on the
+  # object, how often the masks see it, the registration's residual and failed steps
+  quality:
+    foreach: ${tasks}
+    do:
+      cmd: python -m stages.quality --task ${key}
+      deps:
+        - data/raw/${key}
+        - data/depth/${key}
+        - data/masks/${key}
+        - data/trajectories/${key}
+        - stages/quality.py
+        - pipeline/quality.py
+        - pipeline/formats.py
+        - pipeline/geometry
+        - pipeline/video.py
+      params:
+        - quality
+      outs:
+        - reports/quality/${key}.md:
+            cache: false
+      metrics:
+        - metrics/quality/${key}.json:
+            cache: false
+
   # ---------------------------------------------------------------- tactile prior
   tactile_corpus:
     cmd: python -m stages.tactile_corpus

@@ -31,6 +31,7 @@ SECTION_MODULES: list[str] = [
     "pipeline.masks.config",
     "pipeline.clouds.config",
     "pipeline.registration.config",
+    "pipeline.quality",
     "pipeline.tactile.config",
     "ocra_policy.config",
     "ocra_train.config",

@@ -7,6 +7,7 @@ the same artifacts in the same layout:
 
     <out>/depth/<task>/<ep>.zarr   <out>/masks/<task>/<ep>.zarr   <out>/clouds/<task>/<ep>.zarr
     <out>/trajectories/<task>/<ep>.zarr   <out>/metrics/<stage>/<task>.json
+    <out>/reports/quality/<task>.md   (truth-free figures with their limits: stages/quality.py)
 
 Metrics against truth are filled in when the episodes have truth/ (simulated), None otherwise.
 (This module imports the stage modules lazily: it is the one place in pipeline/ that drives
@@ -33,6 +34,8 @@ def _params_class(stage: str):
         from pipeline.masks.config import MaskParams as cls
     elif stage == "clouds":
         from pipeline.clouds.config import CloudsParams as cls
+    elif stage == "quality":
+        from pipeline.quality import QualityParams as cls
     else:
         from pipeline.registration.config import TrajectoryParams as cls
     return cls
@@ -102,4 +105,20 @@ def perceive(task_dir: str | Path, out_dir: str | Path, overrides: dict[str, Any
         results["cpu_s"][stage] = time.process_time() - c0
         store.write_json_metrics(out_dir / "metrics" / stage / f"{task}.json", metrics)
         results[stage] = metrics
+    results["quality"] = _quality(task, task_dir, dirs, out_dir, stage_params("quality", params_file=params_file), workers)
     return results
+
+
+def _quality(task: str, task_dir: Path, dirs: dict[str, Path], out_dir: Path, params, workers) -> dict:
+    """The truth-free figures (what a recording is judged by), written beside the others."""
+    import stages.quality
+    from pipeline import store
+    from pipeline.quality import report_markdown
+
+    figures = stages.quality.run(task, task_dir, dirs["depth"], dirs["masks"], dirs["trajectories"], params, workers)
+    store.write_json_metrics(out_dir / "metrics" / "quality" / f"{task}.json", figures)
+    report = out_dir / "reports" / "quality" / f"{task}.md"
+    report.parent.mkdir(parents=True, exist_ok=True)
+    with store.atomic_path(report) as tmp:
+        tmp.write_text(report_markdown(task, figures))
+    return figures

@@ -171,7 +171,7 @@ PLUMBING = {"pipeline.config", "pipeline.executor", "pipeline.executor_base", "p
 # pipeline/tactile/{config,flow}.py): adding them re-runs the demonstrations (4 min) and the
 # corpus (8.5 min) once, for the same bytes; they join at the next full rebuild.
 CHECKED_STAGES = ("depth", "masks", "clouds", "trajectories", "tactile_flow", "tactile_forces", "tactile_force_model",
-                  "tactile_pretrain", "weight_separation", "dataset", "train", "export", "evaluate", "export_lerobot")
+                  "tactile_pretrain", "weight_separation", "dataset", "train", "export", "evaluate", "export_lerobot", "quality")
 
 
 def _stage_code_deps() -> list[tuple[str, str, list[str]]]:

@@ -47,5 +47,13 @@ def command(
             shown = "skipped (no truth)" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))
             table.add_row(stage, k, shown)
         table.add_row(stage, "seconds", f"{results['timings_s'][stage]:.1f}")
+    for c in results["quality"]["checks"]:
+        mark = {True: "[green]ok[/green]", False: "[red]off[/red]", None: "-"}[c["ok"]]
+        table.add_row("quality", c["figure"], "-" if c["value"] is None else f"{c['value']:.3g} ({c['limit']}) {mark}")
     console.print(table)
-    console.print(f"[green]artifacts[/green] {out}/<stage>/{task_dir.name}/, metrics {out}/metrics/")
+    for c in results["quality"]["checks"]:
+        if c["hint"]:
+            console.print(f"[yellow]{c['figure']}[/yellow]: {c['hint']} (episodes {', '.join(c['episodes_off'])})",
+                          soft_wrap=True, highlight=False)
+    console.print(f"[green]artifacts[/green] {out}/<stage>/{task_dir.name}/, metrics {out}/metrics/, "
+                  f"quality {out}/reports/quality/{task_dir.name}.md")

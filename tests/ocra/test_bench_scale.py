@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import typer
 
-from ocra.bench.scale import QUICK_STAGES, bench_scale, linear_fit, merge
+from ocra.bench.scale import bench_scale, linear_fit, merge
 from ocra.commands.bench import parse_args
 
 
@@ -46,12 +46,15 @@ def test_runs_at_different_sizes_merge_into_one_curve(tmp_path):
 
 
 @pytest.mark.slow
-def test_quick_cost_curve_runs_every_stage_at_each_size_and_adds_one_episode():
-    fig = bench_scale(quick=True)
+def test_a_tiny_cost_curve_runs_every_stage_at_each_size_and_adds_one_episode():
+    # the bench's own machinery on real stages (repo copy, dvc repro per stage and size, the add);
+    # that every per-episode stage re-makes only new episodes is tests/stages/test_incremental.py's
+    stages = ["simulate", "depth", "tactile_flow"]
+    fig = bench_scale(episodes=[1, 2], duration=2.0, stages=stages)
     assert fig["episodes"] == [1, 2]
-    assert list(fig["stage_seconds"]) == QUICK_STAGES
+    assert list(fig["stage_seconds"]) == stages
     assert all(len(v) == 2 and min(v) > 0 for v in fig["stage_seconds"].values())
-    assert set(fig["fits"]) == set(QUICK_STAGES)
+    assert set(fig["fits"]) == set(stages)
     # the add re-made exactly the new episode in each per-episode stage
-    assert fig["episodes_rewritten_by_add"] == {s: 1 for s in QUICK_STAGES if s != "simulate"}
+    assert fig["episodes_rewritten_by_add"] == {"depth": 1, "tactile_flow": 1}
     assert 0 < fig["incremental_fraction"]

@@ -50,6 +50,11 @@ def test_perceive_writes_every_artifact_and_metrics(tiny_stack, perceived):
     assert results["clouds"]["chamfer_mm"] < 15.0, results["clouds"]
     assert results["masks"]["iou_manipulated"] > 0.8
     assert results["trajectories"]["trans_err_mm_median"] is not None
+    q = json.loads((out / "metrics" / "quality" / "stack.json").read_text())  # truth-free, as for a recording
+    assert q["object_depth_valid"]["cam0"] > 0.5 and q["object_seen"]["cam1"] == 1.0, q
+    assert q["flagged_step_fraction"] == pytest.approx(results["trajectories"]["flagged_steps"] / 19)  # 20 frames
+    md = (out / "reports" / "quality" / "stack.md").read_text()
+    assert "| object_seen[cam1] | 1 | >= 0.9 | ✔ |" in md and ("✘" in md) == (not q["ok"])
 
 
 def test_overrides_switch_backends_and_bad_keys_are_refused(tiny_stack, tmp_path):
