@@ -67,13 +67,6 @@ def _transform(T: np.ndarray, points: np.ndarray) -> np.ndarray:
     return points @ T[:3, :3].T + T[:3, 3]
 
 
-def _against_model(cloud: np.ndarray, model_world: np.ndarray, registrar: Registrar,
-                   init: np.ndarray) -> Registration:
-    """Registration A of the observed cloud onto the model placed at the predicted pose
-    (A cloud ~ model_world); its fitness is the share of the observation the model explains."""
-    return registrar(cloud, model_world, init)
-
-
 def damped_point_to_plane(source: np.ndarray, target: np.ndarray, params: TrajectoryParams,
                           damping: float, init: np.ndarray | None = None) -> Registration:
     """Point-to-plane ICP (Gauss-Newton, robust kernel) with the rotation damped.
@@ -150,16 +143,12 @@ def translation_icp(source: np.ndarray, target: np.ndarray, params: TrajectoryPa
     return score(source, target, T, params.max_correspondence_m, "translation_icp", params.normal_radius_m)
 
 
-def _fits(r: Registration, cloud: np.ndarray, params: TrajectoryParams, check_motion: bool) -> bool:
-    return passes_gate(r, cloud, params, check_motion=check_motion)
-
-
 def locate(cloud: np.ndarray, model: VoxelModel, predicted: np.ndarray, previous: np.ndarray,
            registrar: Registrar, params: TrajectoryParams) -> tuple[np.ndarray | None, Registration, bool]:
     """(pose or None, best registration, re-localised) of one frame against the model.
 
-    A maps the cloud onto the model at pose P (A c ~ P m), so the frame's pose is inv(A) P.
-    Tried in order: from the predicted pose, from the previous pose, by global registration."""
+    A maps the cloud onto the model at pose P (A c ~ P m), so the frame's pose is inv(A) P; A's
+    fitness is the share of the observation the model explains. Tried in order: from the predicted pose, from the previous pose, by global registration."""
     best = None
     starts = [predicted] + ([] if np.allclose(previous, predicted) else [previous])
     damping = params.model.rotation_damping
@@ -169,13 +158,13 @@ def locate(cloud: np.ndarray, model: VoxelModel, predicted: np.ndarray, previous
     attempts = [(P, registrar) for P in starts]
     attempts += [(P, lambda c, m, _: translation_icp(c, m, params)) for P in starts]  # rotation kept
     for i, (P, solve) in enumerate(attempts):
-        r = _against_model(cloud, _transform(P, model.points), solve, np.eye(4))
-        if _fits(r, cloud, params, check_motion=True):
+        r = solve(cloud, _transform(P, model.points), np.eye(4))
+        if passes_gate(r, cloud, params, check_motion=True):
             return rigid(inverse(r.T) @ P), r, i > 0
         best = r if best is None or r.fitness > best.fitness else best
     model_world = _transform(previous, model.points)
     r = _global_then_refine(cloud, model_world, registrar, params)
-    if _fits(r, cloud, params, check_motion=False):
+    if passes_gate(r, cloud, params, check_motion=False):
         return rigid(inverse(r.T) @ previous), r, True
     return None, (r if r.fitness > best.fitness else best), True
 
