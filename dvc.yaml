@@ -11,6 +11,8 @@ stages:
         - sim
         - stages/simulate.py
         - pipeline/formats.py
+        - pipeline/video.py
+        - pipeline/geometry
         - ${item.source}   # `sim` for a simulated task, else the folder of recordings
       params:
         - tasks.${key}
@@ -143,6 +145,9 @@ stages:
     deps:
       - sim/tactile
       - stages/tactile_corpus.py
+      - pipeline/geometry/se3.py
+      - pipeline/tactile/config.py
+      - pipeline/tactile/flow.py
     params:
       - tactile_corpus
       - tactile_sensor

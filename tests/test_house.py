@@ -165,12 +165,9 @@ PLUMBING = {"pipeline.config", "pipeline.executor", "pipeline.executor_base", "p
             "pipeline.progress", "pipeline.store", "pipeline.tasks", "pipeline.validate", "ocra"}
 
 
-# The stages whose deps are checked: a change to any code they import (other than plumbing)
-# re-runs them, and DVC's hashes then decide what downstream re-runs. Not yet `simulate`
-# (misses pipeline/video.py and pipeline/geometry) and `tactile_corpus` (pipeline/geometry/se3.py,
-# pipeline/tactile/{config,flow}.py): adding them re-runs the demonstrations (4 min) and the
-# corpus (8.5 min) once, for the same bytes; they join at the next full rebuild.
-CHECKED_STAGES = ("depth", "masks", "clouds", "trajectories", "tactile_flow", "tactile_forces", "tactile_force_model",
+# The stages whose deps are checked (all of them): a change to any code they import (other than
+# plumbing) re-runs them, and DVC's hashes then decide what downstream re-runs.
+CHECKED_STAGES = ("simulate", "tactile_corpus", "depth", "masks", "clouds", "trajectories", "tactile_flow", "tactile_forces", "tactile_force_model",
                   "tactile_pretrain", "weight_separation", "dataset", "train", "export", "evaluate", "export_lerobot", "quality")
 
 
