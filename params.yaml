@@ -250,8 +250,8 @@ trajectories:
     max_iterations: 20000, confidence: 0.9, seed: 0}
   kiss_icp: {voxel_m: 0.006, fixed_threshold_m: 0.01, max_points_per_voxel: 20, max_iterations: 500, convergence: 1.0e-05}
 # truth-free limits a recorded task's perception is held to (stages/quality.py, docs/own-task.md)
-quality: {min_object_depth_valid: 0.5, min_object_seen: 0.9, min_object_pixels: 50, max_inlier_rmse_mm: 3.0,
-  max_flagged_step_fraction: 0.1}
+quality: {min_object_depth_valid: 0.5, min_object_seen: 0.9, min_object_pixels: 50, min_cross_view_agreement: 0.9,
+  cross_view_frame_stride: 3, max_inlier_rmse_mm: 3.0, max_flagged_step_fraction: 0.1}
 tactile_flow: {preset: medium, finest_scale: 1, patch_size: null, patch_stride: null, gradient_descent_iterations: null,
   variational_refinement_iterations: null, use_mean_normalization: true, warm_start: true, loaded_threshold_px: 0.25,
   dtype: float32}

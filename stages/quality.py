@@ -2,9 +2,9 @@
 
     python -m stages.quality --task stack
 
-Reads data/depth/<task>, data/masks/<task> and data/trajectories/<task> (every episode's
-artifact; no truth). Writes metrics/quality/<task>.json {episodes, object_depth_valid {camera},
-object_seen {camera}, inlier_rmse_mm_median, flagged_step_fraction, unrecovered_steps, checks
+Reads data/raw/<task>/rig.json and data/depth/<task>, data/masks/<task> and
+data/trajectories/<task> (every episode's artifact; no truth). Writes metrics/quality/<task>.json {episodes, object_depth_valid {camera},
+object_seen {camera}, cross_view_agreement, inlier_rmse_mm_median, flagged_step_fraction, unrecovered_steps, checks
 [{figure, value, limit, ok, episodes_off, hint}], ok} and reports/quality/<task>.md (the same
 as a table, with what to look at when a figure is off: pipeline/quality.py). It never fails on
 a figure that is off: it says so, and names the episodes.
@@ -20,8 +20,8 @@ import typer
 
 from pipeline import store
 from pipeline.config import ParamsError, load_section
-from pipeline.formats import FormatError, list_episodes
-from pipeline.quality import QualityParams, mask_depth_figures, registration_figures, report_markdown, task_quality
+from pipeline.formats import FormatError, Rig, list_episodes, read_rig
+from pipeline.quality import QualityParams, cross_view_agreement, mask_depth_figures, registration_figures, report_markdown, task_quality
 from pipeline.tasks import metrics_path, raw_dir, stage_dir
 
 STAGE = "quality"
@@ -42,18 +42,20 @@ def _in_order(arr: np.ndarray, stored: list[str], cameras: list[str], where: str
     return arr[[stored.index(c) for c in cameras]]
 
 
-def episode_quality(job: tuple[str, Path, Path, Path, QualityParams]) -> dict:
-    """One episode's figures from its depth, masks and trajectory artifacts."""
-    episode_id, depth_path, masks_path, traj_path, params = job
+def episode_quality(job: tuple[str, Path, Path, Path, Rig, QualityParams]) -> dict:
+    """One episode's figures from its depth, masks and trajectory artifacts and the rig."""
+    episode_id, depth_path, masks_path, traj_path, rig, params = job
     for name, path in (("depth", depth_path), ("masks", masks_path), ("trajectories", traj_path)):
         if not Path(path).exists():
             raise QualityError(f"episode {episode_id}: no {name} artifact at {path} (run the {name} stage first)")
     d, d_attrs = store.read_zarr(depth_path, ["depth"])
     m, m_attrs = store.read_zarr(masks_path, ["labels"])
-    cameras = list(d_attrs.get("cameras") or [])
+    cameras = rig.camera_names
+    depth = _in_order(d["depth"], list(d_attrs.get("cameras") or cameras), cameras, str(depth_path))
     labels = _in_order(m["labels"], list(m_attrs.get("cameras") or cameras), cameras, str(masks_path))
     t, _ = store.read_zarr(traj_path, ["inlier_rmse", "flagged", "recovered"])
-    return {**mask_depth_figures(d["depth"], labels, cameras, params.min_object_pixels),
+    return {**mask_depth_figures(depth, labels, cameras, params.min_object_pixels),
+            "cross_view_agreement": cross_view_agreement(depth, labels, rig.cameras, params.cross_view_frame_stride),
             **registration_figures(t["inlier_rmse"], t["flagged"], t.get("recovered"))}
 
 
@@ -65,7 +67,8 @@ def run(task: str, raw: Path, depth_dir: Path, masks_dir: Path, traj_dir: Path,
     episodes = [ep.episode_id for ep in list_episodes(raw)]
     if not episodes:
         raise QualityError(f"{raw}: no episodes")
-    jobs = [(e, Path(depth_dir) / f"{e}.zarr", Path(masks_dir) / f"{e}.zarr", Path(traj_dir) / f"{e}.zarr", params)
+    rig = read_rig(raw)
+    jobs = [(e, Path(depth_dir) / f"{e}.zarr", Path(masks_dir) / f"{e}.zarr", Path(traj_dir) / f"{e}.zarr", rig, params)
             for e in episodes]
     per_episode = run_map(episode_quality, jobs, workers=workers, desc=f"quality {task}", names=episodes)
     return task_quality(dict(zip(episodes, per_episode)), params)

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from pipeline.quality import QualityParams, mask_depth_figures, registration_figures, report_markdown, task_quality
+from pipeline.geometry.camera import PinholeCamera
+from pipeline.quality import QualityParams, cross_view_agreement, mask_depth_figures, registration_figures, report_markdown, task_quality
 
 
 def _views(T=4, H=8, W=8, object_px=10, depth_px=5):
@@ -28,6 +29,35 @@ def test_depth_on_the_object_counts_only_its_mask_pixels():
     assert fig["object_seen"]["cam0"] == 0.5 and fig["object_depth_valid"]["cam0"] == pytest.approx(0.5)
     with pytest.raises(ValueError, match="disagree"):
         mask_depth_figures(depth, labels[:, :3], ["cam0", "cam1"], 10)
+
+
+def _square_seen_by(cam: PinholeCamera, half=0.04, z=0.6) -> tuple[np.ndarray, np.ndarray]:
+    """A fronto-parallel patch |x|,|y| < half at depth z (world =
+    cam0's frame), rendered into `cam` exactly: (depth, labels) images."""
+    v, u = np.mgrid[0:cam.height, 0:cam.width]
+    ray = np.linalg.inv(cam.K) @ np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
+    R, t = cam.T_world_cam[:3, :3], cam.T_world_cam[:3, 3]
+    d = R @ ray  # world-frame ray directions from the camera centre t
+    s = (z - t[2]) / d[2]  # where each ray meets the plane z
+    hit = t[:, None] + d * s
+    inside = (np.abs(hit[0]) < half) & (np.abs(hit[1]) < half) & (s > 0)
+    depth = np.where(inside, s * ray[2], 0.0).reshape(cam.height, cam.width)  # camera z = s * ray_z
+    return depth.astype(np.float32), inside.reshape(cam.height, cam.width).astype(np.uint8)
+
+
+def test_cross_view_agreement_sees_a_camera_that_moved_after_calibration():
+    T1 = np.eye(4)
+    T1[0, 3] = 0.2  # 20 cm baseline, parallel axes
+    cams = {"cam0": PinholeCamera.from_fovy(55, 96, 96), "cam1": PinholeCamera.from_fovy(55, 96, 96, T_world_cam=T1)}
+    views = [_square_seen_by(c) for c in cams.values()]
+    depth = np.stack([v[0] for v in views])[:, None].repeat(3, axis=1)  # (camera, T=3, H, W)
+    labels = np.stack([v[1] for v in views])[:, None].repeat(3, axis=1)
+    assert labels.sum() > 0 and cross_view_agreement(depth, labels, cams) > 0.98
+    bumped = T1.copy()
+    bumped[0, 3] += 0.02  # the rig.json says cam1 is 2 cm from where it took the images
+    off = cross_view_agreement(depth, labels, {"cam0": cams["cam0"], "cam1": PinholeCamera.from_fovy(55, 96, 96, T_world_cam=bumped)})
+    assert off < 0.85
+    assert cross_view_agreement(depth[:1], labels[:1], {"cam0": cams["cam0"]}) is None  # one view: no check
 
 
 def test_registration_residual_skips_failed_steps():
