@@ -70,10 +70,12 @@ class Style:
 
 
 def draw_style(rng: np.random.Generator, cfg: DemoStyleConfig, duration: float,
-               heavy_after_lift: bool = False) -> Style:
+               heavy_after_lift: bool = False, nominal: dict[str, float] | None = None) -> Style:
+    """One episode's style; ``nominal`` names the script's segments and their durations at
+    speed 1 (default: pick-carry-place's ``NOMINAL``)."""
     speed = float(rng.uniform(*cfg.speed_scale))
     durs = {}
-    for name, d in NOMINAL.items():
+    for name, d in (NOMINAL if nominal is None else nominal).items():
         noise = float(np.clip(1.0 + cfg.timing_noise * rng.standard_normal(), 0.6, 1.5))
         # a heavy cup, once felt, is carried a little more carefully
         slow = 1.12 if heavy_after_lift and name in ("hold", "carry", "place") else 1.0
@@ -120,15 +122,14 @@ class PickCarryPlace:
                  cfg: DemoStyleConfig, duration: float, pad_reader: PadForceReader) -> None:
         self.scene, self.model = scene, model
         self.spec = scene.gripper
-        heavy = scene.manipulated.mass_kg > 0.1
-        self.style = draw_style(rng, cfg, duration, heavy_after_lift=heavy)
+        self.style = self._draw_style(rng, cfg, duration)
         self.duration = duration
         self.pads = pad_reader
         self.dt = dt = model.opt.timestep
         self._tremor = tremor_signal(rng, int(math.ceil((duration + 1.0) / dt)) + 2, dt,
                                      self.style.tremor_mm / 1000.0)
         t, self.t_start = 0.0, {}
-        for name in ORDER[:-1]:
+        for name in self.phases[:-1]:
             self.t_start[name] = t
             t += self.style.durations[name]
         self.t_start["rest"] = t
@@ -152,9 +153,12 @@ class PickCarryPlace:
 
     # ------------------------------------------------------------------ plan pieces
 
+    def _draw_style(self, rng: np.random.Generator, cfg: DemoStyleConfig, duration: float) -> Style:
+        return draw_style(rng, cfg, duration, heavy_after_lift=self.scene.manipulated.mass_kg > 0.1)
+
     def _phase_at(self, t: float) -> str:
         name = "wait"
-        for n in ORDER:
+        for n in self.phases:
             if t >= self.t_start[n]:
                 name = n
         return name

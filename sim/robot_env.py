@@ -19,7 +19,6 @@ trial log, never by an adapter.
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 from typing import Any
 
@@ -33,11 +32,11 @@ from sim.contacts import PadForceReader  # noqa: E402
 from sim.grippers import FINGER_TRAVEL  # noqa: E402
 from sim.render import RigRenderer, rig_cameras  # noqa: E402
 from sim.robot_gripper import ROBOT_FORCE_LIMIT, ROBOT_START  # noqa: E402
-from sim.judge import LIFTED_M, Trial, TrialLog, over_target  # noqa: E402
+from sim.judge import Trial, TrialLog  # noqa: E402
 from sim.scenes import build_scene  # noqa: E402
 from sim.tasks import world_for  # noqa: E402
+from sim.trial_recorder import TrialRecorder  # noqa: E402
 
-DROP_MARGIN_M = 0.02  # out of the pads this far outside the target's footprint: not a set-down
 
 def override_cameras(cfg: SimConfig, override: Any | None) -> SimConfig:
     """cfg with one camera replaced by ``override`` ({camera, pos, lookat, fovy_deg} or an
@@ -116,6 +115,7 @@ class RobotWorld:
         self._tactile_frame = {pad: 0 for pad in self.tactile.pads}
         poses = self.object_poses()
         self.log = TrialLog(cup_start=poses[0].copy(), context_start=poses[1:].copy())
+        self._recorder = TrialRecorder(self.model, self.scene, self.world, self.log)
 
     # -- clock and motion
     @property
@@ -201,36 +201,7 @@ class RobotWorld:
         return np.stack([_pose(self.data.xpos[b], self.data.xmat[b]) for b in self._obj_bodies])
 
     def _record(self) -> None:
-        poses, lg = self.object_poses(), self.log
-        lg.samples += 1
-        lift = float(poses[0][2, 3] - lg.cup_start[2, 3])
-        lg.max_lift_m = max(lg.max_lift_m, lift)
-        lg.max_tilt_deg = max(lg.max_tilt_deg, math.degrees(math.acos(np.clip(poses[0][2, 2], -1, 1))))
-        movable = {k for k, o in enumerate(self.scene.objects) if o.name in self.world.movable_context}
-        f6 = np.zeros(6)
-        pads_on = set()
-        for i in range(self.data.ncon):
-            c = self.data.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            robot = g1 in self._robot_geoms or g2 in self._robot_geoms
-            other = g2 if g1 in self._robot_geoms else g1
-            if not robot or other in self._robot_geoms:
-                continue
-            pad = g1 if g1 in self._pad_geoms else (g2 if g2 in self._pad_geoms else None)
-            if pad is not None:
-                if self._geom_obj.get(other, -1) == 0:
-                    pads_on.add(pad)
-                continue
-            if self._geom_obj.get(other, -1) in movable:
-                continue  # the task pushes this one
-            mujoco.mj_contactForce(self.model, self.data, i, f6)
-            lg.collision_n = max(lg.collision_n, float(abs(f6[0])))
-        if len(pads_on) == len(self._pad_geoms) and lift > LIFTED_M:
-            lg.carried = True
-        if not pads_on and lift > LIFTED_M:  # the object is up in the air with no pad on it
-            lg.held_then_free_above_m = max(lg.held_then_free_above_m, lift)
-            if lg.carried and not over_target(self.scene, poses, DROP_MARGIN_M):
-                lg.dropped_above_m = max(lg.dropped_above_m, lift)
+        self._recorder.record(self.data, self.now)
 
     def close(self) -> None:
         self.renderer.close()

@@ -215,6 +215,9 @@ class Layout:
     keepout: list[tuple]  # footprints clutter must avoid (Occupancy shapes)
     objects_xml: str  # the objects' MJCF bodies (cup_xml, box_xml or the world's own)
     extra: dict[str, Any] = field(default_factory=dict)  # goes to meta.json "extra"
+    # MuJoCo <option> flags the objects need enabled, e.g. ("speculative",): thin tool geoms
+    # (a 2 mm broom head) need speculative contacts so a fast push does not tunnel through them
+    enable_flags: tuple[str, ...] = ()
 
 
 def hand_start_pose(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -241,7 +244,7 @@ def build_scene(task: str, rng: np.random.Generator, cfg: SimConfig | None = Non
     start_pos, start_quat = hand_start_pose(rng)
     parts: GripperParts = GRIPPERS[gripper](rng, start_pos, start_quat)
     xml = _assemble(task, cfg, _room_assets(rng) + w.assets, _room_body(rng), layout.objects_xml,
-                    distract_xml, parts)
+                    distract_xml, parts, layout.enable_flags)
     return Scene(task=task, xml=xml, objects=layout.objects, prompts=w.prompts, place_on=layout.place_on,
                  gripper=parts.spec, cameras=cfg.camera_names, extra=dict(layout.extra),
                  distractors=distract_info, world=w.name)
@@ -254,11 +257,14 @@ def scene_xml(task: str, rng: np.random.Generator, cfg: SimConfig | None = None,
 
 
 def _assemble(task: str, cfg: SimConfig, room_assets: str, room_body: str, objects_xml: str,
-              distract_xml: str, g: GripperParts) -> str:
+              distract_xml: str, g: GripperParts, enable_flags: tuple[str, ...] = ()) -> str:
     off = max(640, cfg.width, cfg.height)
+    option = f'timestep="{cfg.timestep:.6g}" integrator="implicitfast" cone="elliptic" impratio="10"'
+    flags = " ".join(f'{name}="enable"' for name in enable_flags)
+    option_xml = f"<option {option}><flag {flags}/></option>" if flags else f"<option {option}/>"
     return f"""<mujoco model="ocra_{task}">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{cfg.timestep:.6g}" integrator="implicitfast" cone="elliptic" impratio="10"/>
+  {option_xml}
   <statistic extent="2" center="0 0 0.2"/>
   <visual>
     <global offwidth="{off}" offheight="{off}"/>

@@ -25,6 +25,10 @@ and optionally
                                 the scene variant of episode n / trial seed n (default None)
     MOVABLE_CONTEXT: tuple[str, ...]
                                 context objects the task is meant to move (not collisions)
+    def observe(log: sim.judge.TrialLog, scene, object_poses, t) -> None
+                                called at every recorded step (sim/trial_recorder.py) to add the
+                                world's own series to ``log.extra`` for its judge (sweep: the
+                                broom head's height and progress)
     ASSETS: str                 extra MJCF <asset> entries (textures, materials) the scene uses
 """
 
@@ -66,6 +70,11 @@ class World:
 
             return resting_on(scene, object_poses)
         return fn(scene, object_poses)
+
+    def observe(self, log, scene, object_poses, t: float) -> None:
+        fn = getattr(self.module, "observe", None)
+        if fn is not None:
+            fn(log, scene, object_poses, t)
 
     def episode_variant(self, n: int) -> str | None:
         fn = getattr(self.module, "episode_variant", None)

@@ -1,0 +1,178 @@
+"""The Sweep world (sim/tasks/sweep.py): its scene's ranges, its truth judge on hand-made trials
+(a success and each failure), a real demonstration judged by it, and its robot-side params
+entry (tests/sim/fixtures/sweep_task.yaml, the one docs/own-task.md shows)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+import yaml
+
+from sim.config import SimConfig
+from sim.judge import Trial, TrialLog
+from sim.scenes import build_scene
+from sim.tasks import load_world
+from sim.tasks import sweep
+
+ROOT = Path(__file__).resolve().parents[2]
+FIXTURE = Path(__file__).parent / "fixtures" / "sweep_task.yaml"
+CFG = SimConfig(distractors=(2, 2))
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return build_scene("sweep", np.random.default_rng(7), CFG)
+
+
+def _pose(xy, z=0.0, yaw=0.0) -> np.ndarray:
+    T = np.eye(4)
+    c, s = math.cos(yaw), math.sin(yaw)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:3, 3] = [xy[0], xy[1], z]
+    return T
+
+
+def _trial(scene, block_move=0.15, block_angle_deg=0.0, head=None, held=True, carried=True, completed=True,
+           stop=None, collision_n=0.0) -> Trial:
+    """A finished sweep: the block moved ``block_move`` at ``block_angle_deg`` to the intended
+    direction; ``head``: the head's (t, low z, along) series (default a steady low 18 cm push)."""
+    d = sweep.push_direction(scene)
+    a = math.radians(block_angle_deg)
+    moved = np.array([d[0] * math.cos(a) - d[1] * math.sin(a), d[0] * math.sin(a) + d[1] * math.cos(a)])
+    b0 = np.array(scene.object("red block").pos[:2])
+    start = np.stack([_pose(scene.manipulated.pos[:2], scene.manipulated.pos[2]), _pose(b0, 0.02)])
+    final = np.stack([_pose(b0 + d * 0.1, 0.09), _pose(b0 + moved * block_move, 0.02)])
+    if head is None:  # lowered, pushed 18 cm at 5 mm, raised
+        head = [(0.05 * i, 0.06, 0.0) for i in range(5)]
+        head += [(0.25 + 0.05 * i, 0.005, 0.18 * i / 20) for i in range(21)]
+        head += [(1.3 + 0.05 * i, 0.05, 0.18) for i in range(5)]
+    log = TrialLog(cup_start=start[0], context_start=start[1:], carried=carried, collision_n=collision_n,
+                   max_lift_m=0.08, samples=len(head), extra={"head": head})
+    return Trial(scene, final, log, stop, completed, released=not held, still_held=held,
+                 movable_context=sweep.MOVABLE_CONTEXT)
+
+
+def test_world_entries_and_scene(scene):
+    w = load_world("sweep")
+    assert w.prompts.manipulated == "broom" and w.prompts.context == ("red block",)
+    assert w.movable_context == ("red block",)
+    assert [o.name for o in scene.objects] == ["broom", "red block"]
+    assert sweep.PUSH_M[0] <= scene.extra["push_m"] <= sweep.PUSH_M[1]
+    # the broom stands on its bristle plates; thin geoms need speculative contacts
+    assert scene.manipulated.pos[2] == pytest.approx(-sweep.HEAD_BOTTOM)
+    model = mujoco.MjModel.from_xml_string(scene.xml)
+    assert model.opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_SPECULATIVE)
+    assert model.geom("broom_bristle_front").size[1] == pytest.approx(0.001)
+
+
+def test_scenes_draw_every_direction_and_keep_the_path_in_view():
+    from sim.clutter import in_view
+
+    phis = []
+    for seed in range(40):
+        layout = sweep.scene(np.random.default_rng(seed), CFG)
+        phi, push = layout.extra["push_dir_rad"], layout.extra["push_m"]
+        b0 = np.array(layout.objects[1].pos[:2])
+        end = b0 + push * np.array([math.cos(phi), math.sin(phi)])
+        assert in_view(CFG, (*end, 0.0)) and in_view(CFG, (*b0, 0.0))
+        # the broom stands clear of the block's path
+        broom = np.array(layout.objects[0].pos[:2])
+        t = np.clip((broom - b0) @ (end - b0) / push ** 2, 0, 1)
+        assert np.linalg.norm(broom - (b0 + t * (end - b0))) > 0.06
+        phis.append(phi)
+    # headings in every quadrant
+    assert {int((p + math.pi) // (math.pi / 2)) for p in phis} == {0, 1, 2, 3}
+    with pytest.raises(ValueError, match="no scene variants"):
+        sweep.scene(np.random.default_rng(0), CFG, "heavy")
+
+
+def test_stroke_finds_the_longest_low_advance_and_its_backtrack():
+    low, high = 0.005, 0.05
+    head = [(0, high, 0.0), (1, low, 0.0), (2, low, 0.05), (3, low, 0.03), (4, low, 0.12), (5, high, 0.12),
+            (6, low, 0.12), (7, low, 0.14)]
+    s = sweep.stroke(head)
+    assert s["advance_m"] == pytest.approx(0.12) and s["backtrack_m"] == pytest.approx(0.02)
+    assert (s["t0"], s["t1"]) == (1, 4)
+    assert sweep.stroke([(0, high, 0.0), (1, high, 0.3)])["advance_m"] == 0.0
+
+
+def test_judge_success(scene):
+    r = sweep.judge(_trial(scene))
+    assert r["outcome"] == "success", r["reason"]
+    assert r["block"]["moved_m"] == pytest.approx(0.15) and r["block"]["angle_deg"] == pytest.approx(0.0, abs=1e-6)
+    # 25 deg off is still within the cone
+    assert sweep.judge(_trial(scene, block_angle_deg=25))["outcome"] == "success"
+
+
+@pytest.mark.parametrize("kw,why", [
+    ({"block_angle_deg": 50}, "at 50 deg"),
+    ({"block_move": 0.06}, "moved 6 cm"),
+    ({"block_angle_deg": 180}, "at 180 deg"),
+])
+def test_judge_outcome_failures(scene, kw, why):
+    r = sweep.judge(_trial(scene, **kw))
+    assert r["outcome"] == "outcome_failure" and why in r["reason"]
+
+
+def _lifted_mid_push():
+    head = [(0.05 * i, 0.005, 0.06 * i / 10) for i in range(11)]
+    head += [(0.6, 0.04, 0.07)]  # the head came up mid-push
+    return head + [(0.65 + 0.05 * i, 0.005, 0.08 + 0.06 * i / 10) for i in range(11)]
+
+
+@pytest.mark.parametrize("kw,why", [
+    ({"stop": "force limit"}, "safety stop"),
+    ({"collision_n": 80.0}, "collision"),
+    ({"carried": False}, "never picked up"),
+    ({"held": False}, "drop"),
+    ({"head": _lifted_mid_push()}, "no coherent sweep"),
+    ({"head": [(0.05 * i, 0.005, 0.01 * (i if i < 10 else 20 - i) + 0.005 * max(i - 20, 0)) for i in range(60)]},
+     "no coherent sweep"),  # forward 10 cm, back 10 cm, forward again: not steady
+    ({"completed": False}, "never completed"),
+])
+def test_judge_process_failures(scene, kw, why):
+    r = sweep.judge(_trial(scene, **kw))
+    assert r["outcome"] == "process_failure" and why in r["reason"], r["reason"]
+
+
+def test_judge_counts_a_moved_fixed_context_object_as_a_collision(scene):
+    trial = _trial(scene)
+    trial.movable_context = ()  # were the block not the task's to move, pushing it is a hit
+    r = sweep.judge(trial)
+    assert r["outcome"] == "process_failure" and "collision" in r["reason"]
+
+
+def test_a_demonstration_sweeps_the_block_under_the_truth_judge():
+    """One real demonstration (physics only, as the simulate stage runs it) succeeds."""
+    from sim.demo_judge import judge_demonstration
+
+    r = judge_demonstration("sweep", 0, 2000)
+    assert r["outcome"] == "success", r["reason"]
+    assert r["stroke"]["advance_m"] > sweep.STROKE_MIN_M and r["still_held"]
+    assert r["collision_n"] < 40.0
+
+
+def test_params_entry_validates_and_its_trial_seeds_are_disjoint(tmp_path):
+    """The robot-side entry (not in params.yaml yet): valid TaskSpec, the world's prompts, and
+    evaluation seeds apart from the demonstrations'; docs/own-task.md shows the same entry."""
+    from deploy.config import EvaluateParams
+    from pipeline.tasks import task_spec
+    from sim.tasks import world_for
+
+    entry = FIXTURE.read_text()
+    assert entry.strip() in (ROOT / "docs" / "own-task.md").read_text()
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    params["tasks"] = yaml.safe_load(entry)
+    path = tmp_path / "params.yaml"
+    path.write_text(yaml.safe_dump(params, sort_keys=False))
+    spec = task_spec("sweep", path)
+    assert spec.rotation == "registered" and spec.release == "hold" and spec.grasp.yaw_deg == 90.0
+    world_for("sweep", path)  # prompts agree with the world's
+    ev = EvaluateParams()
+    for split in ("val", "test"):
+        seeds = ev.trial_seeds(spec.seed, spec.episodes, split)
+        assert not set(seeds) & set(range(spec.seed, spec.seed + spec.episodes))
