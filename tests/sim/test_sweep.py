@@ -176,3 +176,20 @@ def test_params_entry_validates_and_its_trial_seeds_are_disjoint(tmp_path):
     for split in ("val", "test"):
         seeds = ev.trial_seeds(spec.seed, spec.episodes, split)
         assert not set(seeds) & set(range(spec.seed, spec.seed + spec.episodes))
+
+
+def test_the_robot_world_records_the_head_for_the_judge():
+    """A closed-loop trial's world (robot gripper) logs the broom head through the world's
+    observe; a robot that never moves never picked the broom up."""
+    from sim.robot_env import RobotWorld, truth_success
+
+    world = RobotWorld("sweep", 202000, SimConfig(distractors=(1, 1), width=64, height=64))
+    try:
+        for _ in range(3):
+            world.advance(0.05)
+        head = world.log.extra["head"]
+        assert len(head) == 3 and all(abs(low) < 0.003 for _, low, _ in head)  # standing on its bristles
+        r = truth_success(world, None, completed=True)
+        assert r["outcome"] == "process_failure" and "never picked up" in r["reason"]
+    finally:
+        world.close()
