@@ -4,8 +4,9 @@
     plan.T_world_object, plan.T_world_pregrasp, plan.T_world_grasp
 
 The perceived object frame is the trajectories stage's: the first cloud's centroid, world axes.
-The grasp point (``approach: top``) is the centre of the object's visible side (a circle fit,
-deploy.perception_online.grasp_centre) at ``below_top_m`` under its perceived top, moved by
+The grasp point (``approach: top``) is the centre of the object's visible side (``centre: fit``,
+a circle fit, deploy.perception_online.grasp_centre; ``centre: top``: the centroid of the points
+within ``top_band_m`` of the top, an upright handle) at ``below_top_m`` under its perceived top, moved by
 ``offset_m`` in the object frame and kept ``min_height_m`` above the table; the gripper turns
 ``yaw_deg`` about the approach axis. The pre-grasp is ``pregrasp_m`` back along the approach.
 """
@@ -36,6 +37,8 @@ def plan_grasp(manipulated: np.ndarray, spec: GraspSpec) -> GraspPlan:
     T_object = np.eye(4)
     T_object[:3, 3] = pts.mean(axis=0)
     centre, top = grasp_centre(pts)
+    if spec.centre == "top":  # an upright handle: a circle fit would take in the head below it
+        centre = pts[pts[:, 2] >= top - spec.top_band_m, :2].mean(axis=0)
     point = np.array([centre[0], centre[1], top - spec.below_top_m]) + np.asarray(spec.offset_m, dtype=np.float64)
     point[2] = max(point[2], spec.min_height_m)
     T_grasp = np.eye(4)

@@ -33,6 +33,9 @@ DATA_ROOT = Path("data")
 
 ROTATION_MODES = ("registered", "none")
 GRASP_APPROACHES = ("top",)
+# fit: the centre of the object's visible side (a circle fit: a cup); top: the centre of its
+#   highest points (within ``top_band_m`` of its top: an upright handle, e.g. a broom's)
+GRASP_CENTRES = ("fit", "top")
 # set_down: release when the policy's grip force stays low after the carry, or drops while the
 #   pads show a support (deploy.release holds the thresholds);
 # policy_force: release only when the policy's force stays low (no tactile support check);
@@ -66,10 +69,16 @@ class GraspSpec:
     min_height_m: float = 0.03  # never grasp lower than this above the table
     offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     yaw_deg: float = 0.0
+    centre: str = "fit"  # where the grasp's xy comes from (GRASP_CENTRES)
+    top_band_m: float = 0.03  # centre "top": the points this close to the perceived top
 
     def __post_init__(self) -> None:
         if self.approach not in GRASP_APPROACHES:
             raise ValueError(f"grasp.approach must be one of {', '.join(GRASP_APPROACHES)}, got {self.approach!r}")
+        if self.centre not in GRASP_CENTRES:
+            raise ValueError(f"grasp.centre must be one of {', '.join(GRASP_CENTRES)}, got {self.centre!r}")
+        if self.top_band_m <= 0:
+            raise ValueError(f"grasp.top_band_m must be > 0, got {self.top_band_m}")
         if self.pregrasp_m < 0 or self.below_top_m < 0:
             raise ValueError("grasp.pregrasp_m and grasp.below_top_m must be >= 0")
 

@@ -441,3 +441,22 @@ def test_the_runner_plans_with_the_lead_from_params(world):
     assert (planner.lead, planner.stride) == (1, 2)
     with pytest.raises(ValueError, match="replan_lead_steps"):
         HorizonParams(replan_lead_steps=0)
+
+
+def test_plan_grasp_centre_top_takes_the_handle_not_the_head():
+    """centre: top: the xy of the cloud's top band (an upright handle on a wide head), where a
+    circle fit of the whole cloud lands off the handle."""
+    from deploy.grasp import plan_grasp
+    from pipeline.tasks import GraspSpec
+
+    rng = np.random.default_rng(0)
+    head = np.c_[rng.uniform(0.0, 0.12, 2000), rng.uniform(-0.01, 0.01, 2000), rng.uniform(0.0, 0.03, 2000)]
+    a = rng.uniform(np.pi, 2 * np.pi, 400)
+    handle = np.c_[0.03 + 0.006 * np.cos(a), 0.006 * np.sin(a), rng.uniform(0.03, 0.14, 400)]
+    pts = np.r_[head, handle]
+    on_top = plan_grasp(pts, GraspSpec(centre="top", below_top_m=0.05)).T_world_grasp[:3, 3]
+    fitted = plan_grasp(pts, GraspSpec(below_top_m=0.05)).T_world_grasp[:3, 3]
+    assert np.linalg.norm(on_top[:2] - [0.03, 0.0]) < 0.006
+    assert np.linalg.norm(fitted[:2] - [0.03, 0.0]) > 0.01
+    with pytest.raises(ValueError, match="grasp.centre"):
+        GraspSpec(centre="middle")

@@ -170,7 +170,7 @@ def test_params_entry_validates_and_its_trial_seeds_are_disjoint(tmp_path):
     path = tmp_path / "params.yaml"
     path.write_text(yaml.safe_dump(params, sort_keys=False))
     spec = task_spec("sweep", path)
-    assert spec.rotation == "registered" and spec.release == "hold" and spec.grasp.yaw_deg == 90.0
+    assert spec.rotation == "registered" and spec.release == "hold" and spec.grasp.below_top_m == 0.05
     world_for("sweep", path)  # prompts agree with the world's
     ev = EvaluateParams()
     for split in ("val", "test"):
@@ -193,3 +193,33 @@ def test_the_robot_world_records_the_head_for_the_judge():
         assert r["outcome"] == "process_failure" and "never picked up" in r["reason"]
     finally:
         world.close()
+
+
+@pytest.mark.parametrize("seed", [202000, 202003])  # a circle fit of the cloud misses the axis by 9-11 mm here
+def test_the_runners_top_grasp_lands_on_the_handle_from_a_rendered_cloud(seed):
+    """The params entry's grasp (centre: top), planned by deploy.grasp from the broom's
+    truth-masked depth in both rig cameras (the robot world's first frame), closes on the
+    handle: near its axis (the visible half's centroid sits ~4 mm toward the cameras), between
+    the head and the handle's top, the palm above the top."""
+    from deploy.grasp import plan_grasp
+    from pipeline.tasks import GraspSpec
+    from sim.grippers import PALM_BOTTOM_Z
+    from sim.robot_env import RobotWorld
+
+    spec = GraspSpec(**yaml.safe_load(FIXTURE.read_text())["sweep"]["grasp"])
+    world = RobotWorld("sweep", seed, SimConfig(distractors=(1, 1)))
+    try:
+        mujoco.mj_forward(world.model, world.data)
+        _, depth, labels = world.renderer.render(world.data)
+        cams = world.rig().cameras.values()
+        pts = np.concatenate([cam.depth_to_points(depth[c], mask=labels[c] == 1, frame="world")
+                              for c, cam in enumerate(cams)])
+        T_broom = world.object_poses()[0]
+    finally:
+        world.close()
+    grasp = plan_grasp(pts, spec).T_world_grasp[:3, 3]
+    axis_off = np.linalg.norm(grasp[:2] - T_broom[:2, 3])
+    top = T_broom[2, 3] + sweep.HANDLE_HALF
+    assert axis_off < 0.006, axis_off
+    assert T_broom[2, 3] + sweep.BAR_Z + 0.03 < grasp[2] < top - 0.02, (grasp[2], top)
+    assert grasp[2] + PALM_BOTTOM_Z > top + 0.003  # the palm stops above the handle
