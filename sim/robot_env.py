@@ -83,10 +83,6 @@ class RobotWorld:
         self._obj_bodies = [self.model.body(o.body).id for o in self.scene.objects]
         geom_obj = {g: k for k, b in enumerate(self._obj_bodies)
                     for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == b}
-        self._geom_obj = geom_obj
-        self._robot_geoms = {g for g in range(self.model.ngeom)
-                             if self.model.body(self.model.geom_bodyid[g]).name in sp.bodies}
-        self._pad_geoms = [self.model.geom(g).id for g in sp.pad_geoms]
         self.pads = PadForceReader(self.model, sp.pad_geoms, sp.pad_sites, geom_obj)
         self.T_world_base = np.eye(4)
         start = np.eye(4)
