@@ -15,7 +15,11 @@ state as safetensors, step in state.json) continues exactly as an uninterrupted 
 
 Probe (frozen features, pretrained vs. the same architecture at random init): multinomial
 logistic regression for the contact class (6 classes; and hex vs oct alone), ridge regression
-for the total normal force; features standardised on the probe's train part.
+for the total normal force; features standardised on the probe's train part. Two poolings of
+the patch tokens: `mean` (what the policy reads: `TactileViT.forward`) and `grid4` (the 8x8
+token grid average-pooled to 4x4 cells and concatenated, 16 D features, metrics keys
+`probe_*_grid4_*`): a band's width is where on the pad the contact ends, which the mean of
+layer-normalised tokens mostly averages away (docs/tactile.md, "Reading shape").
 """
 
 from __future__ import annotations
@@ -30,7 +34,10 @@ import numpy as np
 import torch
 
 from ocra_train.checkpoint import load_optimizer_state, save_optimizer_state
-from ocra_policy.models.tactile_vit import TactileViT, TactileViTConfig, frozen_features, tactile_input
+from ocra_policy.models.tactile_vit import TactileViT, TactileViTConfig, tactile_input
+
+PROBE_POOLINGS = ("mean", "grid4")
+GRID_L2 = 1e-4  # 16 D features: chosen on a validation fifth of the probe's train part (docs/tactile.md)
 
 
 def load_corpus(path: str | Path) -> dict:
@@ -188,6 +195,28 @@ def ridge_probe(ftr, ytr, fte, yte, l2: float = 1.0) -> tuple[float, float]:
     return float(r2), float(100 * (pred - yte).abs().sum() / yte.abs().sum())
 
 
+def frozen_tokens(model: TactileViT, x: torch.Tensor, batch: int = 256) -> torch.Tensor:
+    """(B, N, D) patch tokens of a large input tensor, eval mode, no gradients."""
+    model.eval()
+    with torch.no_grad():
+        return torch.cat([model.tokens(x[i : i + batch]) for i in range(0, x.shape[0], batch)])
+
+
+def pool_tokens(tokens: torch.Tensor, pooling: str) -> torch.Tensor:
+    """(B, N, D) tokens -> probe features: `mean` (B, D), as the policy pools; `grid4` (B, 16 D),
+    the square token grid average-pooled to 4 x 4 cells (keeps where on the pad a feature sits)."""
+    if pooling == "mean":
+        return tokens.mean(dim=1)
+    if pooling == "grid4":
+        B, N, D = tokens.shape
+        g = math.isqrt(N)
+        if g * g != N or g < 4:
+            raise ValueError(f"grid4 pooling needs a square token grid of side >= 4, got {N} tokens")
+        grid = tokens.transpose(1, 2).reshape(B, D, g, g)
+        return torch.nn.functional.adaptive_avg_pool2d(grid, 4).flatten(1)
+    raise ValueError(f"unknown probe pooling {pooling!r}; known: {PROBE_POOLINGS}")
+
+
 def probe_report(model: TactileViT, p, corpus_path: str | Path) -> dict:
     """Probe results of `model` and of a randomly initialised twin (same seed, same config)."""
     c = load_corpus(corpus_path)
@@ -203,11 +232,16 @@ def probe_report(model: TactileViT, p, corpus_path: str | Path) -> dict:
     hexoct = [classes.index(k) for k in ("hex", "oct") if k in classes]
     out: dict = {}
     for name, m in (("pretrained", model), ("scratch", scratch)):
-        f = frozen_features(m, X)
-        out[f"probe_accuracy_{name}"] = logistic_probe(f[:ntr], y[:ntr], f[ntr:], y[ntr:])
-        if len(hexoct) == 2:
-            mtr, mte = torch.isin(y[:ntr], torch.tensor(hexoct)), torch.isin(y[ntr:], torch.tensor(hexoct))
-            out[f"probe_hexoct_accuracy_{name}"] = logistic_probe(f[:ntr][mtr], y[:ntr][mtr], f[ntr:][mte], y[ntr:][mte])
+        tokens = frozen_tokens(m, X)
+        for pooling in PROBE_POOLINGS:
+            f = pool_tokens(tokens, pooling)
+            tag, l2 = (name, 1e-3) if pooling == "mean" else (f"{pooling}_{name}", GRID_L2)
+            out[f"probe_accuracy_{tag}"] = logistic_probe(f[:ntr], y[:ntr], f[ntr:], y[ntr:], l2=l2)
+            if len(hexoct) == 2:
+                mtr, mte = torch.isin(y[:ntr], torch.tensor(hexoct)), torch.isin(y[ntr:], torch.tensor(hexoct))
+                out[f"probe_hexoct_accuracy_{tag}"] = logistic_probe(f[:ntr][mtr], y[:ntr][mtr], f[ntr:][mte],
+                                                                     y[ntr:][mte], l2=l2)
+        f = pool_tokens(tokens, "mean")
         r2, err = ridge_probe(f[:ntr], fn[:ntr], f[ntr:], fn[ntr:])
         out[f"probe_normal_force_r2_{name}"] = r2
         out[f"probe_normal_force_err_pct_{name}"] = err

@@ -98,6 +98,24 @@ def test_pretraining_is_deterministic_and_resumes_exactly(tmp_path):
     other, _ = pretrain(dataclasses.replace(p, seed=1), corpus)
     assert not torch.equal(other.patch_embed.weight, full.patch_embed.weight)
     rep = probe_report(full, p, corpus)
-    for k in ("probe_accuracy_pretrained", "probe_accuracy_scratch", "probe_hexoct_accuracy_pretrained"):
+    for k in ("probe_accuracy_pretrained", "probe_accuracy_scratch", "probe_hexoct_accuracy_pretrained",
+              "probe_accuracy_grid4_pretrained", "probe_hexoct_accuracy_grid4_scratch"):
         assert 0.0 <= rep[k] <= 1.0
     assert rep["probe_accuracy_scratch"] > 0.7  # the two band widths are linearly separable
+
+
+def test_grid4_pooling_keeps_where_on_the_pad_a_token_is():
+    from ocra_train.tactile_pretrain import pool_tokens
+
+    # 8 x 8 tokens (row-major, as TactileViT.tokens orders patches), channel 0 = column, 1 = row
+    rows, cols = torch.meshgrid(torch.arange(8.0), torch.arange(8.0), indexing="ij")
+    tokens = torch.stack([cols.flatten(), rows.flatten()], dim=1)[None]  # (1, 64, 2)
+    mean = pool_tokens(tokens, "mean")
+    assert mean.shape == (1, 2) and torch.allclose(mean, torch.tensor([[3.5, 3.5]]))
+    grid = pool_tokens(tokens, "grid4").reshape(2, 4, 4)  # (D, 4, 4): each cell averages 2 x 2 tokens
+    assert torch.allclose(grid[0, 2], torch.tensor([0.5, 2.5, 4.5, 6.5]))  # columns vary along a row
+    assert torch.allclose(grid[1, :, 3], torch.tensor([0.5, 2.5, 4.5, 6.5]))  # rows vary down a column
+    with pytest.raises(ValueError, match="square token grid"):
+        pool_tokens(torch.zeros(1, 10, 2), "grid4")
+    with pytest.raises(ValueError, match="unknown probe pooling"):
+        pool_tokens(tokens, "cls")
