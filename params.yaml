@@ -48,15 +48,9 @@ simulate:
   distractors: [2, 3]
   weight_sort_white_side: left   # left | right | random (see docs/simulation.md)
   video: {crf: 16, pix_fmt: yuv444p, rgb_noise_std: 0.0}
-  cameras:
-    cam0:
-      pos: [-0.1, -0.52, 0.45]
-      lookat: [-0.1, 0.03, 0.0]
-      fovy_deg: 55.0
-    cam1:
-      pos: [0.1, -0.52, 0.45]
-      lookat: [0.1, 0.03, 0.0]
-      fovy_deg: 55.0
+  # the cameras: a preset of sim/config.py RIG_PRESETS (parallel: a 20 cm rectified pair;
+  # converging: 23 degrees between the axes, 40 cm apart), or null with your own `cameras:`
+  rig: parallel
   sensor_depth: {enabled: true, noise_std_mm_at_1m: 2.5, noise_correlated_fraction: 0.7, noise_correlation_px: 6.0,
     depth_unit_mm: 1.0, min_range_m: 0.4, max_range_m: 6.0, baseline_m: 0.095, edge_jump_m: 0.01, flying_pixel_prob: 0.35,
     edge_hole_prob: 0.25, dark_threshold: 0.1, dark_hole_prob: 0.7, specular_threshold: 0.97, specular_hole_prob: 0.8,

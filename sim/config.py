@@ -6,9 +6,10 @@ Every field has a default, so an empty (or missing) section is valid::
       fps: 20
       duration_s: {stack: 4.5}   # per task, or one number for every task; default: the world's
       fast_render: true
-      cameras:
-        cam0: {pos: [-0.10, -0.52, 0.45], lookat: [-0.10, 0.03, 0.0], fovy_deg: 55}
-        cam1: {pos: [0.10, -0.52, 0.45], lookat: [0.10, 0.03, 0.0], fovy_deg: 55}
+      rig: parallel              # a camera preset (RIG_PRESETS: parallel, converging) ...
+      # cameras:                 # ... or, with rig: null (or left out), your own cameras
+      #   cam0: {pos: [-0.10, -0.52, 0.45], lookat: [-0.10, 0.03, 0.0], fovy_deg: 55}
+      #   cam1: {pos: [0.10, -0.52, 0.45], lookat: [0.10, 0.03, 0.0], fovy_deg: 55}
       sensor_depth: {noise_std_mm_at_1m: 2.5}
       demonstrator: {speed_scale: [0.9, 1.25], tremor_mm: [0.5, 1.2]}
 
@@ -56,13 +57,28 @@ class CameraPose:
             raise ValueError("lookat: straight up/down views are not supported (roll undefined)")
 
 
-def _default_cameras() -> dict[str, CameraPose]:
+def _parallel_rig() -> dict[str, CameraPose]:
     # Two cameras 20 cm apart along x with parallel optical axes (same viewing direction),
     # 0.71 m from the workspace centre, pitched ~39 degrees down: a rectified stereo pair.
     return {
         "cam0": CameraPose(pos=(-0.10, -0.52, 0.45), lookat=(-0.10, 0.03, 0.0), fovy_deg=55.0),
         "cam1": CameraPose(pos=(0.10, -0.52, 0.45), lookat=(0.10, 0.03, 0.0), fovy_deg=55.0),
     }
+
+
+def _converging_rig() -> dict[str, CameraPose]:
+    # cam0 as in the parallel pair; cam1 40 cm to its right, turned in to look at the table's
+    # centre: 23 degrees between the optical axes. Rectifying this pair warps cam1's image
+    # strongly, which is what a user's own converging rig does to stereo (docs/status.md).
+    return {
+        "cam0": CameraPose(pos=(-0.10, -0.52, 0.45), lookat=(-0.10, 0.03, 0.0), fovy_deg=55.0),
+        "cam1": CameraPose(pos=(0.30, -0.50, 0.45), lookat=(0.0, 0.03, 0.0), fovy_deg=50.0),
+    }
+
+
+# `simulate.rig`: named camera rigs, so a stage's metrics can be compared across rigs by
+# switching one param (docs/sim.md "Rig presets")
+RIG_PRESETS = {"parallel": _parallel_rig, "converging": _converging_rig}
 
 
 @dataclass(frozen=True)
@@ -150,7 +166,10 @@ class SimConfig:
     fast_render: bool = True  # True: no MSAA, no shadows (~3x faster); False: MSAA 4 + shadows
     distractors: tuple[int, int] = (2, 3)  # how many distractor objects per episode (min, max)
     video: VideoConfig = field(default_factory=VideoConfig)
-    cameras: dict[str, CameraPose] = field(default_factory=_default_cameras)
+    # rig: a preset of RIG_PRESETS, which gives the cameras; None: ``cameras`` as given (the
+    # parallel pair when none are). Both at once must agree (so dataclasses.replace keeps working).
+    rig: str | None = None
+    cameras: dict[str, CameraPose] = field(default_factory=dict)
     sensor_depth: SensorDepthConfig = field(default_factory=SensorDepthConfig)
     demonstrator: DemoStyleConfig = field(default_factory=DemoStyleConfig)
     # Weight Sort's white tray: on the left (x < 0) of the table, the right, or either (drawn
@@ -167,8 +186,14 @@ class SimConfig:
             v = getattr(self, name)
             if not 16 <= v <= 2048:
                 raise ValueError(f"{name}: expected 16..2048 pixels, got {v}")
+        if self.rig is not None and self.rig not in RIG_PRESETS:
+            raise ValueError(f"rig: expected one of {', '.join(RIG_PRESETS)} (or null with your own cameras:), got {self.rig!r}")
+        preset = RIG_PRESETS[self.rig or "parallel"]()
         if not self.cameras:
-            raise ValueError("cameras: name at least one camera")
+            object.__setattr__(self, "cameras", preset)
+        elif self.rig is not None and self.cameras != preset:
+            raise ValueError(f"rig: {self.rig!r} is a preset, and cameras: gives other cameras; "
+                             "drop cameras: to use the preset, or set rig: null to use your own")
         for name in self.cameras:
             if not name.isidentifier():
                 raise ValueError(f"cameras: camera name {name!r} must be a plain identifier")

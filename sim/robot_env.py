@@ -49,7 +49,7 @@ def override_cameras(cfg: SimConfig, override: Any | None) -> SimConfig:
         raise ValueError(f"camera_override.camera: {name!r} is not a rig camera ({', '.join(cfg.cameras)})")
     cams = dict(cfg.cameras)
     cams[name] = CameraPose(tuple(get("pos")), tuple(get("lookat")), float(get("fovy_deg", 50.0)))
-    return replace(cfg, cameras=cams)
+    return replace(cfg, rig=None, cameras=cams)
 
 
 # ----------------------------------------------------------------------------- the world

@@ -78,7 +78,7 @@ def _project(cam, p):
 
 
 def test_the_rig_cameras_are_mirror_twins_and_a_flipped_image_is_the_twins_view():
-    """Default rig (simulate.cameras): cam0 and cam1 are each other's twin; a world point seen by
+    """Default rig (simulate.rig: parallel): cam0 and cam1 are each other's twin; a world point seen by
     cam0 at column u is seen reflected by cam1 at column W - 1 - u, same row (within a pixel).
     So a flipped cam0 image is what cam1 sees of the reflected scene."""
     from sim.config import SimConfig

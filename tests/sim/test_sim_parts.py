@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -44,6 +45,26 @@ def test_default_cameras_form_a_parallel_20cm_stereo_pair():
     da, db = np.subtract(a.lookat, a.pos), np.subtract(b.lookat, b.pos)
     assert np.allclose(da / np.linalg.norm(da), db / np.linalg.norm(db))  # parallel optical axes
     assert abs(np.dot(base, da)) < 1e-9  # baseline perpendicular to the axes
+
+
+def test_rig_presets_name_their_cameras_and_refuse_a_clash(tmp_path: Path):
+    from sim.config import RIG_PRESETS
+
+    assert SimConfig().cameras == SimConfig(rig="parallel").cameras == RIG_PRESETS["parallel"]()
+    conv = SimConfig(rig="converging").cameras
+    da, db = (np.subtract(c.lookat, c.pos) for c in (conv["cam0"], conv["cam1"]))
+    angle = np.degrees(np.arccos(np.dot(da, db) / np.linalg.norm(da) / np.linalg.norm(db)))
+    assert 15.0 <= angle <= 60.0  # the converging range perception is held to (docs/sim.md)
+    assert 0.10 <= np.linalg.norm(np.subtract(conv["cam1"].pos, conv["cam0"].pos)) <= 0.50
+    # replace() passes the resolved cameras back in with the preset's name: that must agree
+    assert dataclasses.replace(SimConfig(rig="converging"), fps=10).cameras == conv
+    with pytest.raises(ValueError, match="rig: expected one of parallel, converging"):
+        SimConfig(rig="wide")
+    with pytest.raises(ValueError, match="rig: 'converging' is a preset, and cameras: gives other cameras"):
+        SimConfig(rig="converging", cameras=SimConfig().cameras)
+    p = tmp_path / "params.yaml"
+    p.write_text("simulate:\n  rig: converging\n")
+    assert load_sim_config(p).cameras == conv
 
 
 def test_params_values_and_errors(tmp_path: Path):
