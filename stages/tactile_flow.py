@@ -6,8 +6,9 @@ Artifact data/tactile_flow/<task>/<episode>.zarr: `flow` float32 (pad, T, H, W, 
 the pad's unloaded first frame (x = column, y = row); attrs {pads, preset, finest_scale}.
 Episodes without tactile.zarr are skipped (empty metrics). Metrics
 metrics/tactile/flow_<task>.json: `dis_epe_px_median` (median end-point error over the loaded
-pixels, true motion > tactile_flow.loaded_threshold_px), `dis_epe_px_median_all`, p90, and
-`ms_per_pad_frame`; None without truth.
+pixels, true motion > tactile_flow.loaded_threshold_px), `dis_epe_px_median_all`, p90 (None
+without truth), and `ms_per_pad_frame` over the episodes this run computed (only in the
+metrics file: an artifact holding a timing would differ in its bytes on every run).
 """
 
 from __future__ import annotations
@@ -75,7 +76,7 @@ def process(job: EpisodeJob) -> dict:
     t0 = time.perf_counter()
     flow = np.stack([flow_from_reference(frames[i], p, dis) for i in range(frames.shape[0])])
     ms = 1000 * (time.perf_counter() - t0) / max(1, frames.shape[0] * (frames.shape[1] - 1))
-    metrics: dict = {"ms_per_pad_frame": ms}
+    metrics: dict = {}
     true = true_displacement(ep)
     if true is not None and true.shape == flow.shape:
         s = epe_stats(flow[:, 1:], true[:, 1:], p.loaded_threshold_px)
@@ -91,7 +92,8 @@ def process(job: EpisodeJob) -> dict:
     attrs = {"pads": pads, "preset": p.preset, "finest_scale": p.finest_scale, "unit": "px"}
     store.write_zarr(job.out_path, {"flow": flow.astype(p.dtype)}, attrs=attrs,
                      frame_axes={"flow": 2}, manifest=with_metrics(job.manifest, metrics))
-    return metrics
+    # the timing stays out of the artifact: its bytes must not depend on the machine's speed
+    return {**metrics, "ms_per_pad_frame": ms}
 
 
 def run(raw: Path, out_dir: Path, params: TactileFlowParams | None = None, workers: int | None = None) -> dict:
