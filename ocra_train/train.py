@@ -42,6 +42,7 @@ from ocra_policy.policy import DiffusionPolicy
 from ocra_train.windows import PolicyDataset, open_dataset, read_stats, tactile_totals_stats
 
 SUMMARY_NAME = "summary.json"
+TIMING_KEYS = ("train_wall_s", "train_cpu_s")  # returned by train_variant, kept out of summary.json
 NORMALIZER_MODES = {ACTION: "min_max", STATE: "min_max", POINT_CLOUD: "min_max", SCENE_CLOUD: "min_max", MOTION: "min_max"}
 
 
@@ -226,7 +227,9 @@ def train_variant(
     rig=None,
     world: World | None = None,
 ) -> dict:
-    """Train `variant` (a name in ocra_policy.config.VARIANTS); returns summary.json's content.
+    """Train `variant` (a name in ocra_policy.config.VARIANTS); returns summary.json's content,
+    plus this call's `train_wall_s` and `train_cpu_s` when it trained (not when it found the run
+    done).
     `rig`: the task's rig, for mirroring an RGB variant's cameras (default: raw/<task>/rig.json).
     `world`: the data-parallel processes (ocra_train.distributed; default: torchrun's, or one)."""
     dataset_path, out_dir = Path(dataset_path), Path(out_dir)
@@ -273,7 +276,8 @@ def train_variant(
         summary["processes"] = world.size
     if world.main:
         save_run(out_dir, config, policy, ema.model, state, f"{task} / {variant}")
-        store.write_json_metrics(done, summary)
+        # the run folder is a DVC output: a timing in it would change its hash on every run
+        store.write_json_metrics(done, {k: v for k, v in summary.items() if k not in TIMING_KEYS})
         shutil.rmtree(ckpt_dir, ignore_errors=True)
     barrier(world)  # every rank returns once the run folder is complete
     return summary

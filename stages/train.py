@@ -101,7 +101,7 @@ def run(task: str, dataset: Path, out_dir: Path, metrics_file: Path, plots: Path
         done = run_map(train_and_evaluate, jobs, workers=workers, desc=f"train {task}: variants")
     results, curves = {}, {}
     for name, (summary, errors) in zip(names, done):
-        results[name] = {**{k: errors.get(k) for k in METRIC_KEYS[:3]}, "train_wall_s": summary["train_wall_s"],
+        results[name] = {**{k: errors.get(k) for k in METRIC_KEYS[:3]}, "train_wall_s": summary.get("train_wall_s"),
                          "final_val_loss": summary["final_val_loss"], "eval_windows": errors.get("eval_windows")}
         curves[name] = (summary["train_loss"], summary["val_loss"])
         plots.mkdir(parents=True, exist_ok=True)
@@ -127,7 +127,8 @@ def main(task: str = typer.Option(..., help="task name from params.yaml"),
         raise SystemExit(f"error: {e}") from None
     for name, m in results.items():  # empty on the ranks other than 0
         print(f"{task}/{name}: trans {m['action_trans_err_mm']:.3g} mm, rot {m['action_rot_err_deg']:.3g} deg, "
-              f"force {m['action_force_err_n']:.3g} N, trained in {m['train_wall_s']:.0f} s"
+              f"force {m['action_force_err_n']:.3g} N, "
+              + (f"trained in {m['train_wall_s']:.0f} s" if m.get("train_wall_s") is not None else "found trained")
               if m.get("action_trans_err_mm") is not None else f"{task}/{name}: no held-out episodes", file=sys.stderr)
 
 

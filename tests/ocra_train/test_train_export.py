@@ -53,7 +53,10 @@ def test_training_writes_run_files_and_is_deterministic(trained):
     assert again["train_loss"] == summary["train_loss"]
     _same_weights(run / "ema.safetensors", root / "run_b" / "ema.safetensors")
     # a finished run with the same params is not trained twice
-    assert train_variant(ds, run, policy, train, "toy", "ours")["train_wall_s"] == summary["train_wall_s"]
+    reused = train_variant(ds, run, policy, train, "toy", "ours")
+    assert reused["run_hash"] == summary["run_hash"] and "train_wall_s" not in reused
+    # no timing in the run folder, so the same run makes the same bytes (DVC's hash)
+    assert "train_wall_s" not in json.loads((run / "summary.json").read_text())
 
 
 def test_a_new_pretrained_encoder_is_not_served_a_stale_run(trained):
@@ -67,7 +70,7 @@ def test_a_new_pretrained_encoder_is_not_served_a_stale_run(trained):
     retrained = train_variant(ds, root / "run_enc", dataclasses.replace(policy, tactile_encoder=str(other)), train,
                               "toy", "ours")
     assert retrained["run_hash"] != summary["run_hash"]
-    assert retrained["train_wall_s"] != summary["train_wall_s"]  # trained again, not reused
+    assert retrained["train_wall_s"] > 0  # trained again, not reused
     # a variant that does not load the encoder keeps its run whatever the encoder is
     from ocra_train.train import policy_config, run_hash, variant_policy
     from ocra_train.windows import open_dataset
