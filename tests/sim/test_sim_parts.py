@@ -156,7 +156,7 @@ def test_gripper_is_swappable_and_robot_is_built():
     assert robot.gripper.kind == "robot" and "robot_pad_left" in robot.xml and "demo_hand" not in robot.xml
     with pytest.raises(ValueError, match="unknown gripper"):
         build_scene("stack", np.random.default_rng(0), SimConfig(), gripper="claw")
-    with pytest.raises(ValueError, match="unknown task world 'juggle'.*stack, weight_sort"):
+    with pytest.raises(ValueError, match="unknown task world 'juggle'.*worlds in sim/tasks: .*stack.*weight_sort"):
         build_scene("juggle", np.random.default_rng(0), SimConfig())
     assert set(TASKS) <= set(known_worlds())
 
