@@ -90,9 +90,7 @@ def main(task: str = typer.Option("stack"), episodes: int = typer.Option(3, min=
         raw = simulate(task, r, episodes, seed, out / r / "raw")
         for d in depth:
             rows.append(row(r, d, 0.0, perceive(raw, out / r / d, overrides={"depth.backend": d})))
-        for s in shift_mm:
-            if r != rig[0]:
-                continue
+        for s in shift_mm if r == rig[0] else []:
             moved = shifted_copy(raw, "cam1", s, out / r / f"raw-cam1+{s:g}mm")
             rows.append(row(r, "sensor", s, perceive(moved, out / r / f"sensor-cam1+{s:g}mm",
                                                      overrides={"depth.backend": "sensor"}, validate_input=False)))

@@ -84,7 +84,6 @@ def test_stage_writes_flow_and_epe_metrics(tmp_path):
     # the timing is reported, but the artifact's bytes must not hold it (same inputs, same md5)
     assert metrics["ms_per_pad_frame"] > 0
     run(task, tmp_path / "again", TactileFlowParams(), workers=1)
-    first, again = tmp_path / "out" / episode_id(0), tmp_path / "again" / episode_id(0)
-    files = sorted(p.relative_to(first.with_suffix(".zarr")) for p in first.with_suffix(".zarr").rglob("*") if p.is_file())
-    assert files and all((first.with_suffix(".zarr") / f).read_bytes() == (again.with_suffix(".zarr") / f).read_bytes()
-                         for f in files)
+    first, again = (tmp_path / d / f"{episode_id(0)}.zarr" for d in ("out", "again"))
+    files = sorted(p.relative_to(first) for p in first.rglob("*") if p.is_file())
+    assert files and all((first / f).read_bytes() == (again / f).read_bytes() for f in files)
