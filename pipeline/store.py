@@ -70,6 +70,53 @@ def hash_path(path: str | os.PathLike) -> str:
     return h.hexdigest()[:16]
 
 
+def _tree_signature(path: Path) -> str:
+    """What the file system says about every file `hash_path` would read (relative name, size,
+    mtime in ns, inode), hashed: read from the directory entries alone, not from the contents."""
+    h = hashlib.sha256(str(path.resolve()).encode())
+    files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
+    for f in files:
+        st, name = f.stat(), f.relative_to(path) if f != path else f.name
+        h.update(f"\0{name}\0{st.st_size}\0{st.st_mtime_ns}\0{st.st_ino}".encode())
+    return h.hexdigest()[:24]
+
+
+class HashMemo:
+    """Content hashes (`hash_path`) remembered by each input's file-system signature, so a stage
+    re-run re-reads only the inputs that changed since it last hashed them. Without it, adding
+    one episode re-hashed every episode's inputs (gigabytes of pad flow for tactile_forces), a
+    cost that grew with the task. The bet is DVC's own (its state database keys file hashes by
+    size, mtime and inode): a file rewritten in place within the same nanosecond, to the same
+    size, would be missed. `save()` keeps only the entries this run used."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        try:
+            old = json.loads(self.path.read_text())
+        except (OSError, json.JSONDecodeError):
+            old = {}
+        self._old: dict[str, str] = old if isinstance(old, dict) else {}
+        self._used: dict[str, str] = {}
+        self.hashed = 0  # inputs whose contents were read this run
+
+    def hash(self, path: str | os.PathLike) -> str:
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: cannot hash a missing input")
+        key = _tree_signature(path)
+        digest = self._used.get(key) or self._old.get(key)
+        if digest is None:
+            digest = hash_path(path)
+            self.hashed += 1
+        self._used[key] = digest
+        return digest
+
+    def save(self) -> None:
+        if self._used != self._old:
+            with atomic_path(self.path) as tmp:
+                tmp.write_text(json.dumps(self._used, indent=0, sort_keys=True) + "\n")
+
+
 # ----------------------------------------------------------------------------- atomic writes
 
 
@@ -126,11 +173,16 @@ def ocra_version() -> str:
         return "unknown"
 
 
-def make_manifest(stage: str, params: Any, inputs: Mapping[str, str | os.PathLike]) -> dict:
-    """inputs: name -> path (hashed now) or an already computed hash string prefixed 'sha:'."""
+def make_manifest(stage: str, params: Any, inputs: Mapping[str, str | os.PathLike],
+                  memo: HashMemo | None = None) -> dict:
+    """inputs: name -> path (hashed now, through `memo` when given) or an already computed hash
+    string prefixed 'sha:'."""
     hashes = {}
     for name, p in inputs.items():
-        hashes[name] = p[4:] if isinstance(p, str) and p.startswith("sha:") else hash_path(p)
+        if isinstance(p, str) and p.startswith("sha:"):
+            hashes[name] = p[4:]
+        else:
+            hashes[name] = memo.hash(p) if memo is not None else hash_path(p)
     return {
         "schema": MANIFEST_SCHEMA,
         "stage": stage,

@@ -6,8 +6,10 @@ episodes whose artifact manifest matches (same stage, params and input hashes) a
 metrics saved in that manifest, so a re-run after a crash, or after demonstrations were added,
 only redoes what is missing. Manifests can't see code, so beside each stage folder
 `.<folder>.ocra-code.json` records which code made its artifacts (`code_fingerprint`); after a
-code change every episode is redone. The episodes run on the executor that params.yaml's
-`executor` section names (pipeline/executor.py).
+code change every episode is redone. The inputs' content hashes are remembered beside the
+folder too (`.<folder>.ocra-hashes.json`, store.HashMemo), so a re-run reads only the inputs
+that changed. The episodes run on the executor that params.yaml's `executor` section names
+(pipeline/executor.py).
 """
 
 from __future__ import annotations
@@ -59,14 +61,16 @@ def run_episodes(
     code = code_fingerprint(stage)
     made_by = _read_code_record(out_dir, code)
     jobs, cached, manifests = [], {}, {}
+    memo = store.HashMemo(hash_memo_path(out_dir))
     for ep in episodes:
         inputs = {k: Path(v) for k, v in inputs_for(ep).items()}
-        manifest = manifests[ep.episode_id] = store.make_manifest(stage, params, inputs)
+        manifest = manifests[ep.episode_id] = store.make_manifest(stage, params, inputs, memo)
         out_path = out_dir / f"{ep.episode_id}{suffix}"
         if store.is_fresh(out_path, manifest) and made_by.get(ep.episode_id) == _manifest_digest(out_path):
             cached[ep.episode_id] = (store.read_manifest(out_path) or {}).get("metrics", {})
             continue
         jobs.append(EpisodeJob(stage, ep, out_path, params, inputs, manifest))
+    memo.save()
     # outputs mirror the inputs: remove artifacts of episodes that no longer exist, and the stale
     # ones now (so whatever is left after a failed run was made by this code and these inputs)
     keep = {f"{ep.episode_id}{suffix}" for ep in episodes} - {job.out_path.name for job in jobs}
@@ -97,6 +101,12 @@ def run_episodes(
 # were. A folder without a record (first run, or restored by `dvc pull`) is re-made in full once.
 def code_record_path(out_dir: Path) -> Path:
     return out_dir.parent / f".{out_dir.name}.ocra-code.json"
+
+
+def hash_memo_path(out_dir: Path) -> Path:
+    """Where the stage remembers its inputs' content hashes (store.HashMemo), beside the code record
+    and, like it, outside the DVC output."""
+    return out_dir.parent / f".{out_dir.name}.ocra-hashes.json"
 
 
 def _manifest_digest(artifact: Path) -> str | None:

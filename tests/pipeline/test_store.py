@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -66,6 +67,46 @@ def test_manifest_freshness(tmp_path: Path):
     inp.write_bytes(b"abd")
     assert not store.is_fresh(tmp_path / "out.zarr", store.make_manifest("depth", {"backend": "stereo"}, {"raw": inp}))
     assert not store.is_fresh(tmp_path / "missing.zarr", m)
+
+
+def test_hash_memo_gives_hash_path_and_reads_only_what_changed(tmp_path: Path):
+    files = {}
+    for i in range(3):
+        d = tmp_path / f"ep{i}.zarr"
+        (d / "c").mkdir(parents=True)
+        (d / "c" / "0").write_bytes(bytes([i]) * 100)
+        (d / "zarr.json").write_text("{}")
+        files[i] = d
+    memo_path = tmp_path / ".memo.json"
+    first = store.HashMemo(memo_path)
+    assert [first.hash(d) for d in files.values()] == [store.hash_path(d) for d in files.values()]
+    assert first.hashed == 3
+    first.save()
+
+    again = store.HashMemo(memo_path)  # a later run: nothing changed, nothing is read
+    assert [again.hash(d) for d in files.values()] == [store.hash_path(d) for d in files.values()]
+    assert again.hashed == 0
+
+    st = (files[1] / "c" / "0").stat()
+    (files[1] / "c" / "0").write_bytes(b"x" * 100)  # same size: the new mtime tells
+    os.utime(files[1] / "c" / "0", ns=(st.st_atime_ns, st.st_mtime_ns + 1000))
+    (files[2] / "c" / "1").write_bytes(b"y")  # a new file in the tree
+    third = store.HashMemo(memo_path)
+    assert [third.hash(d) for d in files.values()] == [store.hash_path(d) for d in files.values()]
+    assert third.hashed == 2
+    third.save()
+    assert len(json.loads(memo_path.read_text())) == 3  # only the entries this run used
+
+
+def test_hash_memo_ignores_a_broken_memo_file(tmp_path: Path):
+    (tmp_path / "in.bin").write_bytes(b"abc")
+    (tmp_path / ".memo.json").write_text("{not json")
+    memo = store.HashMemo(tmp_path / ".memo.json")
+    assert memo.hash(tmp_path / "in.bin") == store.hash_path(tmp_path / "in.bin")
+    with pytest.raises(FileNotFoundError, match="missing.bin"):
+        memo.hash(tmp_path / "missing.bin")
+    m = store.make_manifest("depth", {}, {"raw": tmp_path / "in.bin"}, memo)
+    assert m == store.make_manifest("depth", {}, {"raw": tmp_path / "in.bin"})
 
 
 def test_hash_params_is_order_independent():

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from pipeline import store
-from stages.common import EpisodeJob, code_fingerprint, code_record_path, run_episodes, with_metrics
+from pipeline.formats import list_episodes
+from stages.common import EpisodeJob, code_fingerprint, code_record_path, hash_memo_path, run_episodes, with_metrics
 from tests.conftest import write_synthetic_task
 
 DVC_YAML = """\
@@ -92,3 +93,12 @@ def test_a_failed_run_keeps_what_it_finished(repo: Path):
     FAIL.clear()
     assert _run(repo) == ["000001", "000002"]  # 000000 finished before the failure
     assert sorted(p.name for p in (repo / "data/toy/toy").iterdir()) == ["000000.zarr", "000001.zarr", "000002.zarr"]
+
+
+def test_remembered_input_hashes_still_see_a_changed_input(repo: Path):
+    assert _run(repo) == ["000000", "000001"]
+    assert hash_memo_path(repo / "data/toy/toy").is_file()
+    video = next(ep for ep in list_episodes(repo / "data/raw/toy") if ep.episode_id == "000001").video_path("cam0")
+    video.write_bytes(video.read_bytes() + b"\0")  # a re-recorded input
+    assert _run(repo) == ["000001"]
+    assert _run(repo) == []
