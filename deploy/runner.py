@@ -101,7 +101,8 @@ class Runner:
     def __init__(self, policy, rig, prompts, robot, gripper, cameras: dict, tactile: dict,
                  params: DeployParams | None = None, clock: Clock | None = None, force_model=None,
                  perception: OnlinePerception | None = None, seed: int = 0, record_video: bool = True,
-                 data_fps: float | None = None, async_replan: bool = True, spec: TaskSpec | None = None) -> None:
+                 data_fps: float | None = None, async_replan: bool = True, spec: TaskSpec | None = None,
+                 depth_params=None) -> None:
         self.policy, self.cfg = policy, policy.config
         self.p = params or DeployParams()
         self.spec = spec or TaskSpec()
@@ -110,7 +111,15 @@ class Runner:
         self.seed, self.record_video = int(seed), record_video
         from ocra_policy.observation import SCENE_CLOUD
 
-        self.perception = perception or OnlinePerception(rig, prompts, scene_cloud=SCENE_CLOUD in self.cfg.input_keys)
+        # depth_params: the online depth (default params.yaml's depth section)
+        self.perception = perception or OnlinePerception(rig, prompts, depth_params=depth_params,
+                                                         scene_cloud=SCENE_CLOUD in self.cfg.input_keys)
+        self.reads_depth = bool(getattr(self.perception, "needs_depth", False))
+        if self.reads_depth:  # refused before the robot moves, not at the first observation
+            for name, cam in cameras.items():
+                if not hasattr(cam, "read_depth"):
+                    raise HardwareError(f"camera {name}: depth.backend=sensor needs a depth camera, and this "
+                                        "adapter has no read_depth (deploy.interfaces.DepthCamera)")
         self.T_world_base = np.asarray(rig.T_world_robot_base if rig.T_world_robot_base is not None else np.eye(4))
         self.o2g = ObjectToGripper(self.T_world_base)
         self.safety = SafetyMonitor(self.p.safety, self.p.force)
@@ -143,12 +152,9 @@ class Runner:
             stamp, img = cam.read()
             self.safety.check_observation(stamp, now, f"camera {name}")
             obs["rgb"][name] = img
-        if getattr(self.perception, "needs_depth", False):
+        if self.reads_depth:
             obs["depth"] = {}
             for name, cam in self.cameras.items():
-                if not hasattr(cam, "read_depth"):
-                    raise HardwareError(f"camera {name}: depth.backend=sensor needs a depth camera, and this "
-                                        "adapter has no read_depth (deploy.interfaces.DepthCamera)")
                 stamp, depth = cam.read_depth()
                 self.safety.check_observation(stamp, now, f"depth camera {name}")
                 obs["depth"][name] = depth

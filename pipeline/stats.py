@@ -1,4 +1,4 @@
-"""Small statistics for reported rates."""
+"""Small statistics for reported rates, and the names of the rows they are reported under."""
 
 from __future__ import annotations
 
@@ -24,3 +24,11 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     lo = 0.0 if successes == 0 else max(0.0, centre - half)
     hi = 1.0 if successes == n else min(1.0, centre + half)
     return lo, hi
+
+
+def split_row(name: str) -> tuple[str, str | None]:
+    """An evaluated row's variant and online depth: ``ours`` -> (ours, None: params depth.backend),
+    ``ours@sensor`` -> (ours, sensor): the same frozen policy, perceiving with another depth.
+    The evaluate stage names its rows so, and the paper's reference refers to them so."""
+    variant, _, depth = name.partition("@")
+    return variant, depth or None

@@ -31,7 +31,7 @@ import json
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +42,7 @@ from deploy.perception_online import ONLINE_DEPTH
 from ocra_policy.config import VARIANT_TITLES
 from pipeline import store
 from pipeline.config import ParamsError, load_section
-from pipeline.stats import wilson_interval
+from pipeline.stats import split_row, wilson_interval
 from pipeline.tasks import TaskSpec, frozen_dir, load_tasks, metrics_path, task_spec
 
 STAGE = "evaluate"
@@ -114,23 +114,14 @@ def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim
     t0 = time.perf_counter()
     try:
         rig = world.rig()
-        perception = None
-        if online_depth is not None:
-            from dataclasses import replace
-
-            from deploy.perception_online import OnlinePerception
-            from ocra_policy.observation import SCENE_CLOUD
-
-            perception = OnlinePerception(rig, world.scene.prompts,
-                                          depth_params=replace(load_section("depth"), backend=online_depth),
-                                          scene_cloud=SCENE_CLOUD in policy.config.input_keys)
+        depth = None if online_depth is None else replace(load_section("depth"), backend=online_depth)
         robot = make_adapter("robot", "sim", deploy_params, world=world)
         gripper = make_adapter("gripper", "sim", deploy_params, world=world)
         cams = {c: make_adapter("camera", "sim", deploy_params, world=world, camera=c) for c in rig.camera_names}
         pads = {p: make_adapter("tactile", "sim", deploy_params, world=world, pad=p) for p in rig.tactile_pads}
         runner = Runner(policy, rig, world.scene.prompts, robot, gripper, cams, pads, deploy_params,
-                        SimClock(world), force_model=force_model, perception=perception, seed=seed,
-                        record_video=video_path is not None, data_fps=world.cfg.fps, spec=spec or task_spec(task))
+                        SimClock(world), force_model=force_model, seed=seed, record_video=video_path is not None,
+                        data_fps=world.cfg.fps, spec=spec or task_spec(task), depth_params=depth)
         res = runner.run(eval_params.max_trial_s)
         verdict = truth_success(world, res.stop_reason, res.completed, res.released)
         if video_path is not None and res.frames:
@@ -301,20 +292,12 @@ def run_view_generalisation(params=None, paper=None, **kwargs) -> dict:
     """The paper's view-generalisation test (params ``paper.view_generalisation``): the task's
     variants on the evaluate split, one camera replaced. Writes metrics/paper/view_generalisation.json
     and reports/paper/view_generalisation/<task>(.md)."""
-    from dataclasses import replace
 
     view = (paper or load_section("paper")).view_generalisation
     params = replace(params or load_section(STAGE), camera_override=view.camera_override, variants=list(view.variants))
     kwargs.setdefault("metrics_file", VIEW_METRICS)
     kwargs.setdefault("reports", VIEW_REPORTS / view.task)
     return run(view.task, params, list(view.variants), **kwargs)
-
-
-def split_row(name: str) -> tuple[str, str | None]:
-    """An evaluated row's variant and online depth: ``ours`` -> (ours, None: params depth.backend),
-    ``ours@sensor`` -> (ours, sensor): the same frozen policy, perceiving with another depth."""
-    variant, _, depth = name.partition("@")
-    return variant, depth or None
 
 
 def row_title(name: str) -> str:

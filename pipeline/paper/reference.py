@@ -15,6 +15,8 @@ from typing import Any
 
 import yaml
 
+from pipeline.stats import split_row
+
 REFERENCE_SCHEMA = "ocra.paper_reference/1"
 RATES = ("success", "process_failure", "outcome_failure")
 RATE_TITLES = {"success": "Success", "process_failure": "Proc. Fail.", "outcome_failure": "Out. Fail."}
@@ -154,7 +156,7 @@ def _parse_row(data: Any, where: str, known: set[str] | None, titles: dict[str, 
             raise ReferenceError(f"{where}.{name}: {value!r} must be lower-case letters, digits and '_'")
     variant = _text(r["variant"], f"{where}.variant")
     # `ours@sensor`: the variant `ours`, evaluated with another online depth (stages/evaluate.py)
-    if known is not None and variant.partition("@")[0] not in known:
+    if known is not None and split_row(variant)[0] not in known:
         raise ReferenceError(f"{where}.variant: unknown variant {variant!r}; known: {', '.join(sorted(known))} "
                              "(each may carry an online depth, e.g. ours@sensor)")
     metrics = _text(r["metrics"], f"{where}.metrics")

@@ -144,7 +144,6 @@ def test_online_sensor_depth_reads_depth_cameras_and_refuses_plain_ones(world):
 
     from deploy.config import DeployParams
     from deploy.interfaces import HardwareError, make_adapter
-    from deploy.perception_online import OnlinePerception
     from deploy.runner import Runner
     from pipeline.depth.config import DepthParams
     from stages.evaluate import SimClock
@@ -155,14 +154,16 @@ def test_online_sensor_depth_reads_depth_cameras_and_refuses_plain_ones(world):
     for kind in ("camera", "depth_camera"):
         calls: set = set()
         cams = {c: Guard(make_adapter("camera", "sim", p, world=world, camera=c), kind, calls) for c in rig.camera_names}
-        perception = OnlinePerception(rig, world.scene.prompts, depth_params=sensor, scene_cloud=False)
-        runner = Runner(ScriptedPolicy(), rig, world.scene.prompts, robot, grip, cams, {}, p, SimClock(world),
-                        perception=perception)
-        if kind == "camera":
+        def runner(cams=cams):
+            return Runner(ScriptedPolicy(), rig, world.scene.prompts, robot, grip, cams, {}, p, SimClock(world),
+                          depth_params=sensor)
+
+        if kind == "camera":  # refused when the loop is built, before any step
             with pytest.raises(HardwareError, match="camera cam0: depth.backend=sensor needs a depth camera"):
-                runner.observe()
+                runner()
+            assert calls == set()
         else:
-            obs = runner.observe()
+            obs = runner().observe()
             assert obs["frame"].visible and set(obs["depth"]) == set(rig.camera_names)
             assert calls == {"depth_camera.read", "depth_camera.read_depth"}
 

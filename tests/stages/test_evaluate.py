@@ -68,7 +68,8 @@ def test_view_generalisation_moves_the_named_camera_and_says_so(tmp_path, monkey
 def test_a_row_names_its_variant_and_online_depth(tmp_path, monkeypatch):
     monkeypatch.chdir(ROOT)
     from deploy.evaluation_params import EvaluateParams
-    from stages.evaluate import row_title, run, split_row
+    from pipeline.stats import split_row
+    from stages.evaluate import row_title, run
 
     assert split_row("ours") == ("ours", None) and split_row("ours@sensor") == ("ours", "sensor")
     assert row_title("dp_rgb") == "DP (RGB)" and row_title("ours@sensor") == "Ours, online depth: sensor"
