@@ -5,8 +5,8 @@
 Copies the code, params and the task's recorded episodes (data/raw/<task>) from this checkout
 into a temporary folder, sets `executor.backend` there, runs every per-episode stage of the
 task in order (`python -m stages.<stage> --task <task>`, each reading the previous one's
-folder in the copy), and compares every file of each stage folder, and its metrics file but for timings, with
-this checkout's, which `dvc repro` made with the local backend. Prints one line per stage and
+folder in the copy), and compares every file of each stage folder, and its metrics file but
+for timings, with this checkout's, which `dvc repro` made with the local backend. Prints one line per stage and
 a JSON summary; exits 1 when any file differs or is missing on either side.
 """
 
@@ -27,7 +27,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ocra.bench.scale import COPY, MODELS, PER_EPISODE  # noqa: E402 (the checkout's own code)
+from ocra.bench.scale import MODELS, PER_EPISODE, copy_code  # noqa: E402 (the checkout's own code)
 
 
 # metrics files of the stages that don't write metrics/<stage>/<task>.json
@@ -40,12 +40,7 @@ def _files(folder: Path) -> dict[str, bytes]:
 
 
 def _copy_repo(dest: Path, task: str, backend: str) -> None:
-    for name in COPY:
-        src = ROOT / name
-        if src.is_dir():
-            shutil.copytree(src, dest / name, ignore=shutil.ignore_patterns("__pycache__"))
-        elif src.exists():
-            shutil.copy2(src, dest / name)
+    copy_code(dest)
     raw = ROOT / "data" / "raw" / task
     if not raw.is_dir():
         raise SystemExit(f"{raw}: missing; run `dvc repro simulate@{task}` (or the whole `dvc repro`) first")

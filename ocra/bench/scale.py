@@ -50,16 +50,21 @@ def run_cmd(cmd: list[str], cwd: Path) -> None:
         raise SystemExit(f"{' '.join(cmd)} failed in {cwd}:\n{res.stdout[-4000:]}\n{res.stderr[-4000:]}")
 
 
-def clone_repo(dest: Path, episodes: int, duration: float, stages: list[str] = ALL_STAGES,
-               train_steps: int = 100, task: str = TASK) -> None:
-    """The repository's code and params in `dest` (a git + DVC repo of its own), the task at
-    `episodes` episodes of `duration` s, and the shared models that `stages` read."""
+def copy_code(dest: Path) -> None:
+    """The repository's code, params and dvc.yaml (COPY) into `dest`, without caches."""
     for name in COPY:
         src = ROOT / name
         if src.is_dir():
             shutil.copytree(src, dest / name, ignore=shutil.ignore_patterns("__pycache__", "tmp", "cache"))
         elif src.exists():
             shutil.copy2(src, dest / name)
+
+
+def clone_repo(dest: Path, episodes: int, duration: float, stages: list[str] = ALL_STAGES,
+               train_steps: int = 100, task: str = TASK) -> None:
+    """The repository's code and params in `dest` (a git + DVC repo of its own), the task at
+    `episodes` episodes of `duration` s, and the shared models that `stages` read."""
+    copy_code(dest)
     (dest / ".dvc").mkdir()  # config only: config.local may point at a shared cache
     shutil.copy2(ROOT / ".dvc" / "config", dest / ".dvc" / "config")
     for stage, model in MODELS.items():
