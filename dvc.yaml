@@ -10,6 +10,8 @@ stages:
       deps:
         - sim
         - stages/simulate.py
+        - stages/common.py
+        - pipeline/__init__.py
         - pipeline/formats.py
         - pipeline/video.py
         - pipeline/geometry
@@ -17,8 +19,10 @@ stages:
       params:
         - tasks.${key}
         - simulate
+        - tactile_sensor
       outs:
-        - data/raw/${key}
+        - data/raw/${key}:
+            persist: true   # adding episodes simulates only the new ones (stages/simulate.py)
 
   depth:
     foreach: ${tasks}

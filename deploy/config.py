@@ -58,11 +58,17 @@ class HorizonParams:
     # at most this fraction of a chunk (at least 1 step, at most half); on val Stack's 8-action
     # chunks kept 95 % with a lead of 2, Weight Sort's 4 fell 90 -> 50 % (0.25: Stack 2, WS 1)
     max_lead_fraction: float = 0.25
-    # the prediction thread's Linux niceness (0-19): > 0 lets the perception preempt it, at the
-    # cost of a late prediction (a wait at the splice) when other processes keep the cores busy
-    prediction_nice: int = 0
+    # where the background prediction runs: its own process (deploy/prediction_process.py: no
+    # interpreter lock shared with the loop) or a thread of the loop's process (it then pauses
+    # while a control step runs)
+    prediction_worker: str = "process"
+    # the prediction worker's Linux niceness (0-19): the loop preempts it, so it runs on the core
+    # time the loop leaves idle (for a thread this cannot keep it off the interpreter lock)
+    prediction_nice: int = 19
 
     def __post_init__(self) -> None:
+        if self.prediction_worker not in ("process", "thread"):
+            raise ValueError(f"prediction_worker: expected process or thread, got {self.prediction_worker!r}")
         if self.replan_lead_steps < 1:
             raise ValueError(f"replan_lead_steps: expected >= 1, got {self.replan_lead_steps}")
         if not 0 < self.max_lead_fraction <= 0.5:

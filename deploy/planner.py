@@ -24,11 +24,25 @@ A prediction that is late is waited for at its planned step; it is never spliced
 and which step uses it never depend on how long the prediction took: a simulated trial is the
 same seed for seed on any machine. ``wait_ms`` says, per control step, how long the step waited
 for a prediction (a synchronous prediction counts whole: the first chunk of a trial is one).
+
+Where the prediction runs (``horizon.prediction_worker``): by default in its own process
+(deploy.prediction_process) at niceness ``horizon.prediction_nice``, for a policy loaded from an
+export folder. A thread of the loop's process shares its interpreter lock: each of its ~370
+tensor calls per denoising step needs the lock back, so whenever the loop runs Python the
+prediction crawls, and while it holds the lock the loop waits, whatever the thread's priority.
+A process at a low priority takes only the core time the loop leaves idle. A thread worker
+(``thread``, and any policy without a folder: a test double) yields to the control step instead
+(``step_started()`` ... ``step_done()``, the runner's step after its sensor reads): a policy whose
+``predict`` takes ``pause_point`` calls it before each network call (the encoder, each denoising
+step), and there the thread waits while a step runs; a step that must wait for a late chunk lets
+it run meanwhile.
 """
 
 from __future__ import annotations
 
+import inspect
 import os
+import threading
 import time
 from collections import deque
 
@@ -57,13 +71,35 @@ class ChunkPlanner:
         self.replan_lead = self.lead
         self.history: deque = deque(maxlen=self.cfg.n_obs_steps)
         self.plan: deque = deque()
-        self.policy_ms: list[float] = []  # per prediction, in whichever thread ran it
+        self.policy_ms: list[float] = []  # per prediction, in whichever thread ran it, pauses excluded
         self.wait_ms: list[float] = []  # per control step: how long next_target waited for a chunk
         self.step = 0  # the runner's control step count (the schedule's clock)
         self._nice = horizon.prediction_nice
         self._pool, self._pending = None, None
+        # the background prediction's own process (deploy.prediction_process), for a policy
+        # loaded from an export folder; else (or prediction_worker: thread) a thread
+        self._child = None
+        if async_replan and self.lead and horizon.prediction_worker == "process":
+            from deploy.prediction_process import prediction_process
+
+            self._child = prediction_process(policy, self._nice)
         self._splice_step = 0  # the control step the pending chunk is spliced in at
         self._pose_now: np.ndarray | None = None
+        self._step_free = threading.Event()  # clear while a control step runs: the worker waits
+        self._step_free.set()
+        try:  # a policy without pause points (a test double) runs through
+            self._pausable = "pause_point" in inspect.signature(policy.predict).parameters
+        except (TypeError, ValueError):
+            self._pausable = False
+
+    def step_started(self) -> None:
+        """A control step starts: a thread worker pauses at its next pause point until
+        step_done() (a process worker runs on at its lower priority)."""
+        self._step_free.clear()
+
+    def step_done(self) -> None:
+        """The control step is done: the worker may run until the next step_started()."""
+        self._step_free.set()
 
     def push(self, step: dict[str, np.ndarray], T_world_object: np.ndarray) -> None:
         """Append one observation step; the first one is repeated to fill the window, like the dataset."""
@@ -84,7 +120,7 @@ class ChunkPlanner:
         step (waiting for it if it is late), and starts the next prediction on schedule."""
         t0 = time.perf_counter()
         if self._pending is not None and self.step >= self._splice_step:
-            chunk, self._pending = self._pending.result(), None
+            chunk, self._pending = self._await(self._pending), None
             self._splice(chunk, self.lead)
         elif not self.plan:
             self._splice(self.predict(), 0)
@@ -94,7 +130,26 @@ class ChunkPlanner:
             self._start_prediction()
         return target
 
+    def _await(self, pending):
+        """A pending chunk's result; a held step lets the worker run while it waits."""
+        if pending.done() or self._step_free.is_set():
+            return pending.result()
+        self._step_free.set()
+        try:
+            return pending.result()
+        finally:
+            self._step_free.clear()
+
     def close(self) -> None:
+        self._step_free.set()  # a paused worker finishes, so shutdown can join it
+        if self._child is not None and self._pending is not None:
+            from deploy.prediction_process import PredictionProcessError
+
+            try:  # a chunk the trial no longer needs: collected, so the process is free for the next
+                self._pending.result()
+            except PredictionProcessError:
+                pass
+            self._pending = None
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool, self._pending = None, None
@@ -102,28 +157,38 @@ class ChunkPlanner:
     def _window(self) -> dict[str, np.ndarray]:
         return {k: np.stack([h[k] for h in self.history]) for k in self.history[-1]}
 
-    def _predict(self, window, T_now, seed) -> tuple[np.ndarray, np.ndarray]:
-        t0 = time.perf_counter()
-        chunk = self.policy.predict(window, seed=seed)
-        self.policy_ms.append((time.perf_counter() - t0) * 1000.0)
+    def _predict(self, window, T_now, seed, in_worker: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        t0, paused = time.perf_counter(), [0.0]
+
+        def pause_point() -> None:
+            t = time.perf_counter()
+            self._step_free.wait()
+            paused[0] += time.perf_counter() - t
+
+        pause = {"pause_point": pause_point} if in_worker and self._pausable else {}
+        chunk = self.policy.predict(window, seed=seed, **pause)
+        self.policy_ms.append((time.perf_counter() - t0 - paused[0]) * 1000.0)  # paused time excluded
         return self.policy.actions_to_poses(T_now, chunk)
 
     def _start_prediction(self) -> None:
         """Predict from this step's window in the worker while the plan's last targets execute;
         the chunk is due `lead` control steps from now."""
-        if self._pool is None:
-            from concurrent.futures import ThreadPoolExecutor
-
-            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="replan", initializer=self._worker_init)
         args = (self._window(), self._pose_now.copy(), self.seed + self.step)
-        self._pending = self._pool.submit(self._predict, *args)
+        if self._child is not None:
+            self._child.submit(args[0], args[2])
+            self._pending = _ChildChunk(self, args[1])
+        else:
+            if self._pool is None:
+                from concurrent.futures import ThreadPoolExecutor
+
+                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="replan",
+                                                initializer=self._worker_init)
+            self._pending = self._pool.submit(self._predict, *args, in_worker=True)
         self._splice_step = self.step + self.lead
 
     def _worker_init(self) -> None:
         """The worker's priority (torch's thread count is the process's: the caller sets it)."""
         if self._nice and hasattr(os, "setpriority"):
-            import threading
-
             os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), self._nice)
 
     def _splice(self, chunk: tuple[np.ndarray, np.ndarray], skip: int) -> None:
@@ -136,3 +201,18 @@ class ChunkPlanner:
         targets = [ObjectTarget(np.asarray(poses[i]), float(forces[i])) for i in idx]
         self.plan.clear()
         self.plan.extend(self.o2g.gripper_targets(targets))
+
+
+class _ChildChunk:
+    """A chunk the prediction process is computing, with the Future's done() and result()."""
+
+    def __init__(self, planner: ChunkPlanner, T_now: np.ndarray) -> None:
+        self.planner, self.T_now = planner, T_now
+
+    def done(self) -> bool:
+        return self.planner._child.done()
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        actions, compute_ms = self.planner._child.result()
+        self.planner.policy_ms.append(compute_ms)
+        return self.planner.policy.actions_to_poses(self.T_now, actions)

@@ -1,6 +1,6 @@
 """The frozen-policy runner: a fixed-rate closed loop from cameras and tactile pads to a robot.
 
-    policy = load_frozen(path)                                   # the policy's inference side only
+    policy = load_frozen(path)                                   # deploy.policy_files: the inference side only
     runner = Runner(policy, rig, prompts, robot, gripper, cameras, tactile, deploy_params, clock,
                     spec=task_spec(task))                        # the task's grasp and release rule
     result = runner.run(max_s=30)                                # TrialResult
@@ -13,12 +13,17 @@ the TCP pose through that offset. Then one control step (``deploy.rate_hz``), in
 
 1. observe: both cameras, the robot and the gripper, and the tactile pads if the policy takes
    touch (stale observation -> stop); online perception (stereo depth, tracked masks, clouds;
-   the pads' force fields);
+   beside them, in a second thread, the pads' force fields). The next chunk is meanwhile
+   predicted in a low-priority process (deploy.prediction_process; a thread worker pauses
+   from here to the command instead: ChunkPlanner.step_started / step_done);
 2. safety: object lost for K frames, measured grip force over the ceiling -> stop;
 3. plan: the next gripper target of the receding-horizon plan (deploy.planner);
 4. release rule: carry on, hold, or let go (deploy.release, the task's ``release``);
 5. move: the target through the SafetyMonitor's step and workspace limits -> ``robot.move_to``;
 6. grip: GripForceController tracks the policy's force on the measured normal force.
+
+``TrialResult.step_ms`` times 1-6, the sensor reads excluded; letting go and the retreat after
+a release are a phase, like the approach, and are not in the step's time.
 
 Touch: a policy whose inputs include tactile gets the pads (a force model is required) for its
 input, the grip loop's feedback, the slip reflex and the release rule's support check. Any other
@@ -44,6 +49,7 @@ from deploy.grip_force import GripForceController
 from deploy.interfaces import HardwareError
 from deploy.perception_online import OnlinePerception, OnlineTactile, field_totals
 from deploy.planner import ChunkPlanner
+from deploy.policy_files import takes_touch
 from deploy.release import ReleaseRule
 from deploy.safety import SafetyMonitor, SafetyStop, StopReason
 from deploy.trace import TrialTrace
@@ -64,7 +70,7 @@ class TrialResult:
     stop_reason: str | None = None
     stop_detail: str = ""
     steps: int = 0
-    step_ms: list[float] = field(default_factory=list)  # observe -> command, sensor reads excluded
+    step_ms: list[float] = field(default_factory=list)  # observe -> command; sensor reads and the release excluded
     step_cpu_ms: list[float] = field(default_factory=list)  # the same in this process's CPU time
     sense_ms: list[float] = field(default_factory=list)  # the adapters' reads (rendering in sim)
     perceive_ms: list[float] = field(default_factory=list)
@@ -75,26 +81,6 @@ class TrialResult:
     events: list[str] = field(default_factory=list)
     grip_feedback: str = "tactile"  # tactile | gripper_force
     trace: TrialTrace = field(default_factory=TrialTrace)  # per control step, for `ocra show trial`
-
-
-def load_frozen(path, eager: bool = False) -> Any:
-    """The export's frozen programs (ocra_policy.frozen: torch.export programs, DDIM in plain
-    torch; no model code, no diffusers); ``eager``: the eager policy from the same folder's
-    safetensors (ocra_policy.load), for comparisons. Both have predict, actions_to_poses, config."""
-    if eager:
-        from ocra_policy.load import load_policy
-
-        return load_policy(path)
-    from ocra_policy.frozen import load_frozen_policy
-
-    return load_frozen_policy(path)
-
-
-def takes_touch(policy) -> bool:
-    """Whether the policy's inputs include tactile (then it gets touch at run time, else none)."""
-    from ocra_policy.observation import TACTILE
-
-    return TACTILE in policy.config.input_keys
 
 
 class Runner:
@@ -141,10 +127,14 @@ class Runner:
                                   policy_ms=self.planner.policy_ms, prediction_wait_ms=self.planner.wait_ms)
         self._T_world_object0: np.ndarray | None = None
         self._last_target: np.ndarray | None = None
+        self._pads_worker = None  # the pads' perception thread (observe), made on first use
+        self._release_why: str | None = None  # the release rule let go this step (control_step)
 
     # ------------------------------------------------------------------ observe
 
-    def observe(self) -> dict[str, Any]:
+    def observe(self, hold_prediction: bool = False) -> dict[str, Any]:
+        """Read every sensor, then perceive; ``hold_prediction``: a control step starts after the
+        reads (the planner's thread worker pauses until run() says the step is done)."""
         now = self.clock.now()
         t_read, c_read = time.perf_counter(), time.process_time()
         obs: dict[str, Any] = {"rgb": {}, "tactile": {}}
@@ -165,19 +155,32 @@ class Runner:
         obs["robot"] = self.robot.get_state()
         self.safety.check_observation(obs["robot"].stamp_s, now, "robot state")
         obs["gripper"] = self.gripper.get_state()
+        if hold_prediction:
+            self.planner.step_started()
         t_perc = time.perf_counter()
         obs["sense_ms"] = (t_perc - t_read) * 1000.0
         obs["sense_cpu_ms"] = (time.process_time() - c_read) * 1000.0
         depth = {"depths": obs["depth"]} if "depth" in obs else {}
+        # the pads' DIS and force U-Net beside the cameras' stereo, masks and clouds: neither
+        # reads the other, and most of each leaves a core idle (numpy, one torch thread)
+        fields = self._tactile_pool().submit(self.online_tactile.step_pads, obs["tactile"]) \
+            if self.online_tactile is not None else None
         obs["frame"] = self.perception.step(obs["rgb"], seed=self.seed, **depth)
-        if self.online_tactile is not None:
-            obs["fields"] = self.online_tactile.step_pads(obs["tactile"])
+        if fields is not None:
+            obs["fields"] = fields.result()
         obs["perceive_ms"] = (time.perf_counter() - t_perc) * 1000.0
         obs["perceive_parts_ms"] = {**self.perception.times.take(),
                                     **(self.online_tactile.times.take() if self.online_tactile else {})}
         if self.record_video:
             self.result.frames.append(np.concatenate([obs["rgb"][c] for c in self.cameras], axis=1))
         return obs
+
+    def _tactile_pool(self):
+        if self._pads_worker is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pads_worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pads")
+        return self._pads_worker
 
     def pad_forces(self, obs) -> tuple[np.ndarray, np.ndarray]:
         """(normal per pad, |shear| per pad): tactile totals with touch, else the gripper's own
@@ -283,7 +286,7 @@ class Runner:
             command = self.grip_to(decision.grip_n, normal, decision.slip_shear)
         self.record_step(obs, target, command, normal)
         if decision.action == "release":
-            self.release(obs, decision.why)
+            self._release_why = decision.why  # run() lets go once the step is timed
             return True
         if decision.action == "complete":
             self.note(f"completed at step {self.result.steps} ({decision.why})")
@@ -339,14 +342,21 @@ class Runner:
             self.approach_and_grasp()
             while self.clock.now() < t_end:
                 t0, c0 = time.perf_counter(), time.process_time()
-                obs = self.observe()
-                self.push(obs)
-                limited = len(self.safety.events)
-                done = self.control_step(obs)
+                try:
+                    obs = self.observe(hold_prediction=True)
+                    self.push(obs)
+                    limited = len(self.safety.events)
+                    done = self.control_step(obs)
+                finally:
+                    self.planner.step_done()
+                step_ms = (time.perf_counter() - t0) * 1000.0 - obs["sense_ms"]
+                step_cpu_ms = (time.process_time() - c0) * 1000.0 - obs["sense_cpu_ms"]
+                if self._release_why is not None:  # letting go and the retreat: a phase, like the approach
+                    self.release(obs, self._release_why)
                 for e in self.safety.events[limited:]:  # commands the monitor limited this step
                     r.trace.event(r.steps, f"{e.reason.value}: {e.detail}")
-                r.step_ms.append((time.perf_counter() - t0) * 1000.0 - obs["sense_ms"])
-                r.step_cpu_ms.append((time.process_time() - c0) * 1000.0 - obs["sense_cpu_ms"])
+                r.step_ms.append(step_ms)
+                r.step_cpu_ms.append(step_cpu_ms)
                 r.sense_ms.append(obs["sense_ms"])
                 r.perceive_ms.append(obs["perceive_ms"])
                 for part, ms in obs["perceive_parts_ms"].items():
@@ -361,6 +371,9 @@ class Runner:
             self.stop(stop)
         finally:
             self.planner.close()
+            if self._pads_worker is not None:
+                self._pads_worker.shutdown(wait=True)
+                self._pads_worker = None
         r.events += [f"{e.reason.value}: {e.detail}" for e in self.safety.events]
         return r
 

@@ -25,7 +25,7 @@ entry (program_archive).
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -86,16 +86,21 @@ class FrozenPolicy:
         self.sampler = DDIMSampler(config)
         self.info = info or {}
 
-    def sample_chunk(self, batch: Mapping[str, torch.Tensor], generator: torch.Generator) -> torch.Tensor:
-        """Full denoised chunk (B, horizon, action_dim) in raw units (DiffusionPolicy.sample_chunk's twin)."""
-        c = self.config
+    def sample_chunk(self, batch: Mapping[str, torch.Tensor], generator: torch.Generator,
+                     pause_point: Callable[[], None] | None = None) -> torch.Tensor:
+        """Full denoised chunk (B, horizon, action_dim) in raw units (DiffusionPolicy.sample_chunk's
+        twin); ``pause_point`` is called before each program call (deploy's planner waits there)."""
+        c, pause_point = self.config, pause_point or (lambda: None)
+        pause_point()
         cond = self.encoder(encoder_inputs(c, batch))
         x = torch.randn((cond.shape[0], c.horizon, c.action_dim), generator=generator)
         for t in self.sampler.timesteps:
+            pause_point()
             x = self.sampler.step(self.denoiser(x, t.expand(x.shape[0]), cond), t, x)
         return self.normalizer.unnormalize(ACTION, x)
 
-    def predict(self, observation: Mapping[str, object], seed: int = 0, generator: torch.Generator | None = None) -> np.ndarray:
+    def predict(self, observation: Mapping[str, object], seed: int = 0, generator: torch.Generator | None = None,
+                pause_point: Callable[[], None] | None = None) -> np.ndarray:
         """Action chunk to execute, (n_action_steps, action_dim) float32 in raw units; a leading
         batch axis gives (B, n_action_steps, action_dim). As DiffusionPolicy.predict."""
         batch, batched = prepare_window(self.config, observation)
@@ -103,7 +108,7 @@ class FrozenPolicy:
             raise ValueError(f"the frozen programs take at most {MAX_BATCH} windows per call")
         gen = generator if generator is not None else torch.Generator().manual_seed(seed)
         with torch.inference_mode():
-            chunk = self.sample_chunk(batch, gen)
+            chunk = self.sample_chunk(batch, gen, pause_point)
         return executed_actions(chunk, self.config, batched)
 
     def actions_to_poses(self, T_world_object_now, actions) -> tuple[np.ndarray, np.ndarray]:

@@ -12,7 +12,7 @@ Diffusion Policy's convention: the chunk starts at the first observation step an
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 import torch
@@ -198,13 +198,18 @@ class DiffusionPolicy(nn.Module):
     # ------------------------------------------------------------------ inference
 
     @torch.inference_mode()
-    def sample_chunk(self, batch: Mapping[str, torch.Tensor], generator: torch.Generator) -> torch.Tensor:
-        """Full denoised chunk (B, horizon, action_dim) in raw units."""
+    def sample_chunk(self, batch: Mapping[str, torch.Tensor], generator: torch.Generator,
+                     pause_point: Callable[[], None] | None = None) -> torch.Tensor:
+        """Full denoised chunk (B, horizon, action_dim) in raw units; ``pause_point`` is called
+        before each network call (deploy's planner waits there while a control step runs)."""
+        pause_point = pause_point or (lambda: None)
+        pause_point()
         cond = self.encode_observation(batch)
         c = self.config
         x = torch.randn((cond.shape[0], c.horizon, c.action_dim), generator=generator)
         self.scheduler.set_timesteps(c.num_inference_steps)
         for t in self.scheduler.timesteps:
+            pause_point()
             out = self.unet(x, t, cond)
             x = self.scheduler.step(out, t, x, generator=generator).prev_sample
         return self.normalizer.unnormalize(ACTION, x)
@@ -213,7 +218,8 @@ class DiffusionPolicy(nn.Module):
         """numpy/tensor window (n_obs, ...) or batch (B, n_obs, ...) -> batched tensors; True if batched."""
         return prepare_window(self.config, observation)
 
-    def predict(self, observation: Mapping[str, object], seed: int = 0, generator: torch.Generator | None = None) -> np.ndarray:
+    def predict(self, observation: Mapping[str, object], seed: int = 0, generator: torch.Generator | None = None,
+                pause_point: Callable[[], None] | None = None) -> np.ndarray:
         """Action chunk to execute, (n_action_steps, action_dim) float32 in raw units.
 
         `observation` maps the keys of `config.input_keys` to windows of n_obs_steps steps
@@ -228,7 +234,7 @@ class DiffusionPolicy(nn.Module):
         try:
             batch, batched = self.prepare_observation(observation)
             gen = generator if generator is not None else torch.Generator().manual_seed(seed)
-            chunk = self.sample_chunk(batch, gen)
+            chunk = self.sample_chunk(batch, gen, pause_point)
         finally:
             if was_training:
                 self.train()

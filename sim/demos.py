@@ -34,7 +34,7 @@ import json
 import os
 import shutil
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -332,11 +332,13 @@ def _episode_job(job: tuple) -> dict[str, Any]:
 def generate_task(task: str, n_episodes: int, seed: int = 0, out_root: str | os.PathLike = "data/raw",
                   cfg: SimConfig | None = None, workers: int | None = None,
                   hooks: Sequence[HookFactory] = (), gripper: str = "demonstrator",
-                  world: str | None = None) -> list[dict[str, Any]]:
+                  world: str | None = None, keep: Collection[int] = ()) -> list[dict[str, Any]]:
     """Write ``<out_root>/<task>/rig.json`` and ``episodes/<episode_id(i)>/`` for i < n_episodes
-    (seed + i each) with a process pool and a progress bar; returns the per-episode summaries.
-    Simulated episodes from an earlier, longer run (ids >= n_episodes) are removed. ``world``
-    names the task's world (default: params.yaml's tasks.<task>.world, else the task's name)."""
+    (seed + i each) with a process pool and a progress bar; returns the per-episode summaries
+    of the episodes it simulated. Simulated episodes from an earlier, longer run (ids >=
+    n_episodes) are removed; ``keep``: indices whose episode folder is already there and made
+    with this world, seed and config (the simulate stage's record says so), left as they are.
+    ``world`` names the task's world (default: params.yaml's tasks.<task>.world, else the task's name)."""
     cfg = cfg or SimConfig()
     world = world_for(task, world=world).name  # fails early, naming the worlds there are
     if n_episodes <= 0:
@@ -351,11 +353,12 @@ def generate_task(task: str, n_episodes: int, seed: int = 0, out_root: str | os.
     ep_root = task_dir / "episodes"
     ep_root.mkdir(parents=True, exist_ok=True)
     clean_stale_temporaries(ep_root)
-    keep = {episode_id(i) for i in range(n_episodes)}
+    wanted = {episode_id(i) for i in range(n_episodes)}
     for p in ep_root.iterdir():
-        if p.is_dir() and p.name not in keep and _is_sim_episode(p):
+        if p.is_dir() and p.name not in wanted and _is_sim_episode(p):
             shutil.rmtree(p)
-    jobs = [(task, i, seed + i, str(task_dir), cfg, tuple(hooks), gripper, world) for i in range(n_episodes)]
+    jobs = [(task, i, seed + i, str(task_dir), cfg, tuple(hooks), gripper, world) for i in range(n_episodes)
+            if i not in keep]
     return run_map(_episode_job, jobs, workers=workers, desc=f"simulate {task}")
 
 

@@ -90,21 +90,32 @@ def skip_reason(task: str, spec: TaskSpec) -> str | None:
 
 
 class SimClock:
-    def __init__(self, world) -> None:
-        self.world = world
+    """The simulator's time. ``real_time``: a wait also sleeps to the wall clock's next tick,
+    so the loop keeps a robot's pace (deploy.clock.WallClock) instead of running as fast as the
+    simulator allows; what the runner does in the background then gets what is left of each
+    control period, as on hardware. The trial's result is the same either way."""
+
+    def __init__(self, world, real_time: bool = False) -> None:
+        from deploy.clock import WallClock
+
+        self.world, self._pace = world, WallClock() if real_time else None
 
     def now(self) -> float:
         return self.world.now
 
     def wait(self, dt: float) -> None:
         self.world.advance(dt)
+        if self._pace is not None:
+            self._pace.wait(dt)
 
 
 def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim_cfg=None,
-              force_model=None, video_path: Path | None = None, spec=None, online_depth: str | None = None) -> dict:
+              force_model=None, video_path: Path | None = None, spec=None, online_depth: str | None = None,
+              real_time: bool = False) -> dict:
     """One closed-loop trial; returns the classification and the loop's figures. ``spec``: the
     task's TaskSpec (its grasp and release rule; default: params.yaml's tasks.<task>).
-    ``online_depth``: the online perception's depth backend instead of params depth.backend."""
+    ``online_depth``: the online perception's depth backend instead of params depth.backend.
+    ``real_time``: the loop at the control rate in wall time (SimClock), for timing it."""
     from deploy.interfaces import make_adapter
     from deploy.runner import Runner
     from sim.robot_env import RobotWorld, truth_success
@@ -120,7 +131,8 @@ def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim
         cams = {c: make_adapter("camera", "sim", deploy_params, world=world, camera=c) for c in rig.camera_names}
         pads = {p: make_adapter("tactile", "sim", deploy_params, world=world, pad=p) for p in rig.tactile_pads}
         runner = Runner(policy, rig, world.scene.prompts, robot, gripper, cams, pads, deploy_params,
-                        SimClock(world), force_model=force_model, seed=seed, record_video=video_path is not None,
+                        SimClock(world, real_time), force_model=force_model, seed=seed,
+                        record_video=video_path is not None,
                         data_fps=world.cfg.fps, spec=spec or task_spec(task), depth_params=depth)
         res = runner.run(eval_params.max_trial_s)
         verdict = truth_success(world, res.stop_reason, res.completed, res.released)
@@ -225,7 +237,7 @@ def _cached(key, load):
 def run_trial_job(job: TrialJob) -> dict:
     """One trial in a worker process (module-level so the process pool can pickle it)."""
     from deploy.perception_online import force_model_or_none
-    from deploy.runner import load_frozen, takes_touch
+    from deploy.policy_files import load_frozen, takes_touch
 
     policy = _cached(("policy", str(job.model_dir)), lambda: load_frozen(job.model_dir))
     # a policy without tactile input gets no touch: no force model to load for it

@@ -6,7 +6,7 @@ models/<task>/train/<variant>/ -> models/<task>/frozen/<variant>/ {config.json,
 model.safetensors (EMA weights unless export.use_ema is false), normalizer.safetensors,
 encoder.pt2 + denoiser.pt2 + programs.json (the torch.export programs deploy runs), manifest.json
 (with the programs' sizes and hashes and their largest action difference from the eager policy)}.
-Deploy loads one with `deploy.runner.load_frozen(path)` (ocra_policy.load_frozen_policy: no
+Deploy loads one with `deploy.policy_files.load_frozen(path)` (ocra_policy.load_frozen_policy: no
 training code, no diffusers); `ocra_policy.load_policy(path)` loads the eager policy.
 """
 

@@ -4,10 +4,22 @@ A simulated task (`tasks.<name>.source: sim`) renders its demonstrations in its 
 (sim/tasks/<world>.py, `tasks.<name>.world`, default the task's name); a recorded task
 (`source: /path/to/recordings/<name>`) is validated and imported as hard links (a copy where
 links can't cross file systems), so every later stage reads data/raw/<task> either way.
+
+Adding episodes simulates only the new ones. Episode i is seed + i whatever the task's size, so
+an episode made by the same simulation (the stage's code, the simulate and tactile_sensor
+params, the task's entry but its episode count: `simulation_key`) is kept. The record beside
+the folder, `data/raw/.<task>.ocra-sim.json`, holds that key and each episode's content hash
+when it was written (through a store.HashMemo beside it, so an untouched episode is not read
+again); an episode whose content still has its hash is hard-linked into the new folder, the
+same files with the same inodes, so DVC's state database and every stage's hash memo see it
+unchanged. Anything else (a new key, a changed or missing episode, no record) is simulated
+again. DVC keeps the folder across runs (`persist: true`); the new folder still replaces it
+atomically.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import sys
@@ -17,8 +29,43 @@ import typer
 
 from pipeline import store
 from pipeline.config import ParamsError, load_section
+from pipeline.formats import episode_id
 from pipeline.tasks import raw_dir, task_spec
 from pipeline.validate import validate
+from stages.common import code_fingerprint, hash_memo_path
+
+
+def simulation_key(task: str) -> str:
+    """What makes a simulated episode: the stage's code, its params, the task but its size."""
+    from dataclasses import asdict
+
+    spec = asdict(task_spec(task))
+    spec.pop("episodes")
+    return store.hash_params({"code": code_fingerprint("simulate"), "task": task, "spec": spec,
+                              "simulate": asdict(load_section("simulate")),
+                              "tactile_sensor": asdict(load_section("tactile_sensor"))})
+
+
+def sim_record_path(out: Path) -> Path:
+    return out.parent / f".{out.name}.ocra-sim.json"
+
+
+def reusable_episodes(out: Path, key: str, n_episodes: int, memo: store.HashMemo) -> list[int]:
+    """Indices < n_episodes whose folder this simulation made, with the contents it made."""
+    try:
+        record = json.loads(sim_record_path(out).read_text())
+    except (OSError, ValueError):
+        return []
+    if record.get("key") != key:
+        return []
+    made = record.get("episodes", {})
+    return [i for i in range(n_episodes) if (d := out / "episodes" / episode_id(i)).is_dir()
+            and made.get(d.name) == memo.hash(d)]
+
+
+def _write_record(out: Path, record: dict) -> None:
+    with store.atomic_path(sim_record_path(out)) as tmp:
+        tmp.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
 
 
 def simulate_task(task: str, out: Path, workers: int | None = None) -> None:
@@ -26,15 +73,25 @@ def simulate_task(task: str, out: Path, workers: int | None = None) -> None:
 
     spec = task_spec(task)
     cfg = load_section("simulate")
+    key, memo = simulation_key(task), store.HashMemo(hash_memo_path(out))
+    keep = reusable_episodes(out, key, spec.episodes, memo)
+    _write_record(out, {"key": None})  # until the new folder is complete, nothing is reusable
+    print(f"simulate {task}: {spec.episodes - len(keep)} episode(s) to simulate, {len(keep)} kept", file=sys.stderr)
     with store.atomic_path(out) as tmp:
-        tmp.mkdir(parents=True)
+        episodes = tmp / task / "episodes"
+        episodes.mkdir(parents=True)
+        for i in keep:  # hard links: the same files, inodes and mtimes
+            shutil.copytree(out / "episodes" / episode_id(i), episodes / episode_id(i), copy_function=os.link)
         generate_task(task, spec.episodes, spec.seed, tmp, cfg, workers=workers, hooks=sensor_hooks(),
-                      world=spec.world_name(task))
+                      world=spec.world_name(task), keep=keep)
         # a worker that died mid-episode (then retried on the ray executor) left its temporary
-        store.clean_stale_temporaries(tmp / task / "episodes")
+        store.clean_stale_temporaries(episodes)
         os.replace(tmp / task, tmp.with_name(tmp.name + ".task"))
         tmp.rmdir()
         os.replace(tmp.with_name(tmp.name + ".task"), tmp)
+    made = {episode_id(i): memo.hash(out / "episodes" / episode_id(i)) for i in range(spec.episodes)}
+    memo.save()
+    _write_record(out, {"key": key, "episodes": made})
 
 
 def import_recorded(source: Path, out: Path) -> None:

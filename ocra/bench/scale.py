@@ -4,9 +4,11 @@ In a temporary copy of the repository (code, params, dvc.yaml and the shared mod
 read; its own DVC cache, never the shared one) with one simulated task, for each size in
 `episodes` every stage of `stages` runs from scratch through `dvc repro --single-item`, timed
 per stage (a Python process with its imports, DVC's checks, the work). After the largest size
-one episode is added and the per-episode stages re-run: `incremental_fraction` = those seconds
-/ the same stages' seconds at the largest size from scratch (a slight overestimate of the
-fraction against N + 1 from scratch). Each stage gets a least-squares line
+one episode is added (simulate re-run), and the per-episode stages re-run in one `dvc repro`
+call, as a user's `dvc repro` runs them; then the same call from scratch at N + 1:
+`incremental_fraction` = the add's seconds / the from-scratch call's (`add_one_call`,
+`from_scratch_call`, each with its stages' shares from DVC's "Running stage" lines). Each
+stage gets a least-squares line
 seconds = intercept + slope * episodes, its R^2, and the log-log slope between the two largest
 sizes (1 = linear; more = worse than linear).
 
@@ -109,6 +111,32 @@ def repro_stage(repo: Path, stage: str, from_scratch: bool = False, task: str = 
     return round(time.perf_counter() - t0, 2)
 
 
+def repro_stages(repo: Path, stages: list[str], from_scratch: bool = False, task: str = TASK) -> dict:
+    """One `dvc repro --single-item` of `stages` in order, one DVC process as a user's `dvc repro`
+    is: {"seconds": the call, "stage_seconds": {stage: from DVC's "Running stage" line to the next
+    one's}, "dvc_start_s": before the first}. From scratch deletes their outputs first."""
+    if from_scratch:
+        for stage in stages:
+            out = stage_out(repo, stage, task)
+            if out.exists():
+                shutil.rmtree(out) if out.is_dir() else out.unlink()
+    cmd = [DVC, "repro", "--single-item", *(["--force"] * from_scratch), *(f"{s}@{task}" for s in stages)]
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", OCRA_QUIET="1")
+    t0 = time.perf_counter()
+    marks, lines = [], []
+    with subprocess.Popen(cmd, cwd=repo, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env) as proc:
+        for line in proc.stdout:
+            lines.append(line)
+            if line.startswith("Running stage '") or (line.startswith("Stage '") and "skipping" in line):
+                marks.append((line.split("'")[1].split("@")[0], time.perf_counter()))
+    end = time.perf_counter()
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed in {repo}:\n{''.join(lines[-60:])}")
+    bounds = [t for _, t in marks] + [end]
+    return {"seconds": round(end - t0, 2), "dvc_start_s": round((bounds[0] if marks else end) - t0, 2),
+            "stage_seconds": {name: round(bounds[i + 1] - t, 2) for i, (name, t) in enumerate(marks)}}
+
+
 def episodes_rewritten(repo: Path, stage: str, since: float, task: str = TASK) -> int:
     folder = stage_out(repo, stage, task)
     return sum(1 for p in folder.iterdir() if not p.name.startswith(".") and p.stat().st_mtime > since)
@@ -145,24 +173,37 @@ def cost_curve(episodes: list[int], duration: float, stages: list[str], train_st
             for stage in stages:
                 seconds[stage].append(repro_stage(repo, stage, from_scratch=True, task=task))
             load.append(round(os.getloadavg()[0], 2))
-        added, rewritten = {}, {}
+        added, rewritten, calls = {}, {}, {}
         if add_one:
             set_task_size(repo, sizes[-1] + 1, duration, train_steps, task)
+            if "simulate" in stages:
+                added["simulate"] = repro_stage(repo, "simulate", task=task)
             since = time.time()
-            added = {s: repro_stage(repo, s, task=task) for s in ["simulate", *per_episode] if s in stages}
+            # the add as a user makes it: one `dvc repro` for every per-episode stage; then the
+            # same call from scratch at the new size, the fraction's denominator
+            add_call = repro_stages(repo, per_episode, task=task)
             rewritten = {s: episodes_rewritten(repo, s, since, task) for s in per_episode}
+            scratch_call = repro_stages(repo, per_episode, from_scratch=True, task=task)
+            added.update(add_call["stage_seconds"])
+            calls = {"add_one_call": add_call, "from_scratch_call": scratch_call}
     return summarise({"task": task, "duration_s": duration, "train_steps": train_steps, "episodes": sizes,
                       "stage_seconds": seconds, "add_one_seconds": added, "episodes_rewritten_by_add": rewritten,
-                      "load_average_1min": load})
+                      **calls, "load_average_1min": load})
 
 
 def summarise(curve: dict) -> dict:
-    """`curve` with each stage's fit (two or more sizes) and incremental_fraction (after an add)."""
+    """`curve` with each stage's fit (two or more sizes) and incremental_fraction (after an add):
+    the one-call add over the one-call run from scratch at N + 1 where they were measured, else
+    (older curves) the per-stage adds over the per-stage runs at N."""
     sizes, seconds, added = curve["episodes"], curve["stage_seconds"], curve["add_one_seconds"]
     per_episode = [s for s in seconds if s in PER_EPISODE]
     full = sum(seconds[s][-1] for s in per_episode)
+    if curve.get("add_one_call") and curve.get("from_scratch_call"):
+        fraction = round(curve["add_one_call"]["seconds"] / curve["from_scratch_call"]["seconds"], 3)
+    else:
+        fraction = round(sum(added[s] for s in per_episode) / full, 3) if added and full else None
     return {**curve, "fits": {s: linear_fit(sizes, v) for s, v in seconds.items()} if len(sizes) > 1 else {},
-            "incremental_fraction": round(sum(added[s] for s in per_episode) / full, 3) if added and full else None}
+            "incremental_fraction": fraction}
 
 
 def merge(parts: list[dict]) -> dict:
@@ -171,8 +212,9 @@ def merge(parts: list[dict]) -> dict:
     rows = sorted((n, part, i) for part in parts for i, n in enumerate(part["episodes"]))
     largest = max(parts, key=lambda p: max(p["episodes"]))
     stages = list(largest["stage_seconds"])
-    return summarise({**{k: largest[k] for k in ("task", "duration_s", "train_steps", "add_one_seconds",
-                                                  "episodes_rewritten_by_add")},
+    keep = ("task", "duration_s", "train_steps", "add_one_seconds", "episodes_rewritten_by_add",
+            "add_one_call", "from_scratch_call")
+    return summarise({**{k: largest[k] for k in keep if k in largest},
                       "episodes": [n for n, _, _ in rows],
                       "stage_seconds": {s: [p["stage_seconds"][s][i] for _, p, i in rows] for s in stages},
                       "load_average_1min": [p["load_average_1min"][i] for _, p, i in rows]})

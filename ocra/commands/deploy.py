@@ -33,9 +33,9 @@ def trial(
     """One simulated closed-loop trial of a frozen policy, scored like the evaluate stage."""
     import dataclasses
 
-    from deploy.runner import load_frozen, takes_touch
-    from pipeline.config import ParamsError, load_section
     from deploy.perception_online import force_model_or_none
+    from deploy.policy_files import load_frozen, takes_touch
+    from pipeline.config import ParamsError, load_section
     from pipeline.tasks import frozen_dir
     from stages.evaluate import run_trial, trial_seeds
 
@@ -119,7 +119,8 @@ def run(
     (deploy.safety, deploy.force) apply as in simulation.
     """
     from deploy.interfaces import ADAPTER_KINDS, HardwareError, make_adapter
-    from deploy.runner import Runner, load_frozen
+    from deploy.policy_files import load_frozen
+    from deploy.runner import Runner
     from pipeline.config import ParamsError, load_section
     from pipeline.formats import FormatError, Prompts, read_rig
     from pipeline.tasks import TaskSpec, task_spec

@@ -110,3 +110,61 @@ def test_the_schedule_does_not_depend_on_how_long_a_prediction_takes(lead):
 def test_synchronous_planning_executes_whole_chunks():
     used = run_schedule(IndexedChunks(4), 9, async_replan=False)
     assert used == [(0, 0), (0, 1), (0, 2), (0, 3), (4, 0), (4, 1), (4, 2), (4, 3), (8, 0)]
+
+
+class PausableChunks(IndexedChunks):
+    """IndexedChunks whose predict takes a pause point, as the frozen export's does: it calls it
+    once, says so, and then returns."""
+
+    def __init__(self, n_action_steps: int) -> None:
+        super().__init__(n_action_steps)
+        import threading
+
+        self.past_pause = threading.Event()
+
+    def predict(self, window, seed=0, pause_point=None):
+        if pause_point is not None:
+            pause_point()
+            self.past_pause.set()
+        return super().predict(window, seed)
+
+
+def _thread_planner(policy) -> ChunkPlanner:
+    o2g = ObjectToGripper(np.eye(4))
+    o2g.record_grasp(np.eye(4), np.eye(4))
+    return ChunkPlanner(policy, o2g, HorizonParams(replan_lead_steps=1, prediction_worker="thread"),
+                        rate_hz=10.0, data_fps=20.0)
+
+
+def _held_step(planner: ChunkPlanner, step: int):
+    """One control step as the runner holds it (the release, step_done, is the caller's)."""
+    planner.step = step
+    planner.step_started()
+    planner.push({"obs": np.array([step], np.float32)}, np.eye(4))
+    return planner.next_target()
+
+
+def test_a_background_prediction_waits_while_a_control_step_runs():
+    policy = PausableChunks(8)
+    planner = _thread_planner(policy)
+    try:
+        for step in range(8):  # the first chunk (synchronous: no pause point) runs out at step 7
+            _held_step(planner, step)
+            if step < 7:
+                planner.step_done()
+        assert planner._pending is not None  # started at step 7, inside the step
+        assert not policy.past_pause.wait(0.3)  # held at its pause point while the step runs
+        planner.step_done()
+        assert policy.past_pause.wait(10.0)
+        assert _held_step(planner, 8).grip_force_n == 700 + 1  # observed at step 7, from its action 1
+    finally:
+        planner.close()
+
+
+def test_a_step_that_waits_for_a_late_chunk_lets_the_worker_run():
+    planner = _thread_planner(PausableChunks(8))
+    try:  # held through every step, never released: the splice must not deadlock
+        targets = [_held_step(planner, step) for step in range(9)]
+        assert targets[-1].grip_force_n == 700 + 1
+    finally:
+        planner.close()

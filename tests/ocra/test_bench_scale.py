@@ -43,6 +43,10 @@ def test_runs_at_different_sizes_merge_into_one_curve(tmp_path):
 
     png = plot_curve(curve, tmp_path / "curve.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # measured as one DVC call (the add, then from scratch at N + 1): the fraction is theirs
+    calls = {"add_one_call": {"seconds": 6.0}, "from_scratch_call": {"seconds": 48.0}}
+    curve = merge([part([12], [26.0]), {**part([24], [50.0], {"depth": 5.0}), **calls}])
+    assert curve["incremental_fraction"] == pytest.approx(0.125) and curve["add_one_call"] == calls["add_one_call"]
 
 
 @pytest.mark.slow
@@ -57,4 +61,10 @@ def test_a_tiny_cost_curve_runs_every_stage_at_each_size_and_adds_one_episode():
     assert set(fig["fits"]) == set(stages)
     # the add re-made exactly the new episode in each per-episode stage
     assert fig["episodes_rewritten_by_add"] == {"depth": 1, "tactile_flow": 1}
-    assert 0 < fig["incremental_fraction"]
+    # one DVC call ran both per-episode stages, for the add and from scratch
+    for call in ("add_one_call", "from_scratch_call"):
+        assert list(fig[call]["stage_seconds"]) == ["depth", "tactile_flow"]
+        assert fig[call]["seconds"] >= sum(fig[call]["stage_seconds"].values())
+    assert fig["incremental_fraction"] == pytest.approx(
+        fig["add_one_call"]["seconds"] / fig["from_scratch_call"]["seconds"], abs=1e-3)
+    assert 0 < fig["incremental_fraction"] < 1

@@ -90,6 +90,16 @@ def test_frozen_programs_match_the_eager_policy_in_a_fresh_process(exports, tmp_
     assert not np.allclose(expected["ours_more_0"], expected["ours_more_7"])  # the seed matters
 
 
+def test_both_runtimes_call_the_pause_point_before_every_network_call(exports):
+    # deploy's planner pauses a background prediction there while a control step runs
+    path = exports["ours"]
+    for policy in (load_frozen_policy(path), load_policy(path)):
+        window, calls = example_window(policy.config, policy.normalizer, seed=21), []
+        paused = policy.predict(window, seed=7, pause_point=lambda: calls.append(1))
+        assert len(calls) == 1 + policy.config.num_inference_steps  # the encoder, each denoising step
+        np.testing.assert_array_equal(paused, policy.predict(window, seed=7))
+
+
 def test_the_export_records_its_programs_and_its_check(exports):
     for name, path in exports.items():
         info = json.loads((path / PROGRAMS_NAME).read_text())
