@@ -45,9 +45,19 @@ TASK = "stack"
 DVC = str(Path(sys.executable).with_name("dvc"))
 
 
+def _env() -> dict[str, str]:
+    """The stages' environment: this interpreter's bin first, progress bars quiet."""
+    return dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", OCRA_QUIET="1")
+
+
+def _remove_output(repo: Path, stage: str, task: str) -> None:
+    out = stage_out(repo, stage, task)
+    if out.exists():
+        shutil.rmtree(out) if out.is_dir() else out.unlink()
+
+
 def run_cmd(cmd: list[str], cwd: Path) -> None:
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", OCRA_QUIET="1")
-    res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env)
+    res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=_env())
     if res.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed in {cwd}:\n{res.stdout[-4000:]}\n{res.stderr[-4000:]}")
 
@@ -104,9 +114,8 @@ def repro_stage(repo: Path, stage: str, from_scratch: bool = False, task: str = 
     """Seconds of `dvc repro --single-item stage@task`; from scratch deletes its output first
     (--force alone keeps a persistent output, and its episodes would be found fresh)."""
     t0 = time.perf_counter()
-    out = stage_out(repo, stage, task)
-    if from_scratch and out.exists():
-        shutil.rmtree(out) if out.is_dir() else out.unlink()
+    if from_scratch:
+        _remove_output(repo, stage, task)
     run_cmd([DVC, "repro", "--single-item", *(["--force"] * from_scratch), f"{stage}@{task}"], repo)
     return round(time.perf_counter() - t0, 2)
 
@@ -117,14 +126,12 @@ def repro_stages(repo: Path, stages: list[str], from_scratch: bool = False, task
     one's}, "dvc_start_s": before the first}. From scratch deletes their outputs first."""
     if from_scratch:
         for stage in stages:
-            out = stage_out(repo, stage, task)
-            if out.exists():
-                shutil.rmtree(out) if out.is_dir() else out.unlink()
+            _remove_output(repo, stage, task)
     cmd = [DVC, "repro", "--single-item", *(["--force"] * from_scratch), *(f"{s}@{task}" for s in stages)]
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", OCRA_QUIET="1")
     t0 = time.perf_counter()
     marks, lines = [], []
-    with subprocess.Popen(cmd, cwd=repo, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env) as proc:
+    with subprocess.Popen(cmd, cwd=repo, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          env=_env()) as proc:
         for line in proc.stdout:
             lines.append(line)
             if line.startswith("Running stage '") or (line.startswith("Stage '") and "skipping" in line):
