@@ -11,8 +11,10 @@ loop's thread runs Python (the simulator's physics loop, numpy-heavy perception)
 gets the lock back only at the interpreter's switch interval: measured here, a prediction that
 takes 91 ms alone took 4.4 s beside a pure-Python loop (1 ms switch interval) and ~130 ms
 beside the simulated world's stepping, which made chunks late. In a child process it has its
-own interpreter; at a low priority (``nice``) it takes the core time the loop leaves idle,
-including the idle core during a control step, without slowing the step.
+own interpreter; at a low priority (``nice``) it mostly takes the core time the loop leaves
+idle, including the idle core during a control step. It still shares the machine's cores and
+caches: steps that overlap a prediction ran slower, and on a busy machine a niced child can be
+starved until its chunk is late (docs/status.md, issue 18).
 
 The child loads the same export with the same runtime (deploy.policy_files.load_frozen) and the
 parent's torch thread count, and runs exactly ``policy.predict(window, seed=seed)``: the same

@@ -98,6 +98,9 @@ class Runner:
         from ocra_policy.observation import SCENE_CLOUD
 
         # depth_params: the online depth (default params.yaml's depth section)
+        if perception is not None and depth_params is not None:
+            raise ValueError("Runner: pass depth_params to the OnlinePerception you hand in "
+                             "(OnlinePerception(rig, prompts, depth_params=...)), not to the Runner as well")
         self.perception = perception or OnlinePerception(rig, prompts, depth_params=depth_params,
                                                          scene_cloud=SCENE_CLOUD in self.cfg.input_keys)
         self.reads_depth = bool(getattr(self.perception, "needs_depth", False))

@@ -242,6 +242,8 @@ def train_variant(
     rh = run_hash(config, train, dataset_path, policy_params.tactile_encoder)
     done = out_dir / SUMMARY_NAME
     if done.is_file() and json.loads(done.read_text()).get("run_hash") == rh:
+        if world.main:  # a finished run keeps no checkpoint: one here is an interrupted other run's
+            shutil.rmtree(out_dir / "checkpoint", ignore_errors=True)
         return json.loads(done.read_text())
     policy = build_policy(config, dataset_path, policy_params.tactile_encoder, train.seed)
     keys = [*config.input_keys, ACTION]

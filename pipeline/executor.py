@@ -8,6 +8,13 @@ workers finish in, so artifacts and metrics do not depend on scheduling or on th
 `workers=1` runs inline (debuggers, tests, GL contexts). Local workers start with `spawn` so
 each creates its own GL context / torch threads cleanly.
 
+A map with fewer items than workers (one episode added to a task) runs its lone item inline,
+and `threads_per_item()` then says how many cores that item may use (every worker's), so a
+stage can spread the episode's own work over them (trajectories: its normals). Otherwise it is
+1: a worker per core already fills them. What a stage does with it must not change its bytes,
+which rules out torch's threads (tactile_forces: ~1e-9 apart) and tactile_flow's pads at once
+(docs/tactile.md: the pads share one DIS object, and it carries state from one to the next).
+
 A worker process that dies (killed, out of memory, a crash in native code) fails the map with
 `WorkerDied`, which names the items that did not finish; Ray first re-runs such an item up to
 `executor.max_retries` times. An exception raised by `fn` itself is never retried: it is the
@@ -29,6 +36,14 @@ from pipeline.progress import progress_bar
 
 T = TypeVar("T")
 R = TypeVar("R")
+
+
+_threads_per_item = 1  # set while a map runs a lone item inline with cores to spare
+
+
+def threads_per_item() -> int:
+    """Cores the item being processed may use: the map's workers for a lone item, else 1."""
+    return _threads_per_item
 
 
 def default_workers() -> int:
@@ -67,20 +82,28 @@ def run_map(
         from pipeline.ray_executor import ray_map
 
         return ray_map(fn, items, names, executor, desc)
-    workers = min(default_workers() if workers is None else workers, len(items))
-    return _local_map(fn, items, names, workers, desc)
+    wanted = default_workers() if workers is None else workers
+    workers = min(wanted, len(items))
+    return _local_map(fn, items, names, workers, desc, threads=max(1, wanted // len(items)))
 
 
-def _local_map(fn: Callable[[T], R], items: list[T], names: list[str], workers: int, desc: str) -> list[R]:
+def _local_map(fn: Callable[[T], R], items: list[T], names: list[str], workers: int, desc: str,
+               threads: int = 1) -> list[R]:
+    global _threads_per_item
     results: list[Any] = [None] * len(items)
     with progress_bar(desc, total=len(items)) as advance:
         if workers <= 1:
-            for i, it in enumerate(items):
-                results[i] = fn(it)
-                advance()
+            _threads_per_item = threads
+            try:
+                for i, it in enumerate(items):
+                    results[i] = fn(it)
+                    advance()
+            finally:
+                _threads_per_item = 1
             return results
         ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                                 initargs=(os.getpid(),)) as pool:
             futures = {pool.submit(fn, it): i for i, it in enumerate(items)}
             finished: set[int] = set()
             try:

@@ -46,7 +46,10 @@ class WorkerDied(RuntimeError):
     """A worker process died before finishing some items; the message names them."""
 
 
-def _init_worker() -> None:
+def _init_worker(parent_pid: int | None = None) -> None:
+    """A worker's setup. `parent_pid` (the local pool's process): die with it, see below."""
+    if parent_pid is not None:
+        _die_with_parent(parent_pid)
     # Several processes on 2 cores: keep each single-threaded so they don't oversubscribe.
     os.environ.setdefault("LP_NUM_THREADS", "1")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -56,3 +59,23 @@ def _init_worker() -> None:
         torch.set_num_threads(1)
     except ImportError:
         pass
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Linux: this worker gets SIGTERM when the stage process that started it dies. Otherwise a
+    worker outlives a killed stage (an interrupted `dvc repro` kills the stage, not its pool)
+    and goes on writing into the stage's outputs: two orphaned training workers once ran for an
+    hour after such an interrupt and rewrote a run folder that DVC had just restored."""
+    import ctypes
+    import signal
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent_pid:  # the parent died before the signal was armed
+        os._exit(1)

@@ -25,10 +25,12 @@ import typer
 
 from pipeline import store
 from pipeline.config import load_section
+from pipeline.executor import threads_per_item
 from pipeline.formats import Episode
 from pipeline.registration.config import TrajectoryParams
 from pipeline.registration.metrics import (body_point_errors_mm, moving_steps, off_axis_rotation_errors, read_truth_object_poses,
                                            read_truth_symmetry_axis, step_errors, trajectory_metrics)
+from pipeline.registration.registrars import normal_threads
 from pipeline.registration.track import TrajectoryError, manipulated_points, track_clouds
 from pipeline.tasks import stage_dir
 from stages.common import EpisodeJob, aggregate, run_episodes, task_main, with_metrics
@@ -59,7 +61,8 @@ def process(job: EpisodeJob) -> dict:
     if "object_cloud" not in arrays:
         raise TrajectoryError(f"{job.inputs['clouds']}: no array 'object_cloud'")
     clouds = manipulated_points(arrays["object_cloud"], arrays.get("n_valid"))
-    traj = track_clouds(clouds, params, where=f"episode {ep.dir}")
+    with normal_threads(threads_per_item()):  # a lone episode: normals on every core
+        traj = track_clouds(clouds, params, where=f"episode {ep.dir}")
     truth = read_truth_object_poses(ep)
     axis = read_truth_symmetry_axis(ep)
     metrics = trajectory_metrics(traj.relative, traj.flagged, truth, traj.recovered, axis)

@@ -17,6 +17,7 @@ inliers), so the quality gate means the same thing whichever method is chosen.
 from __future__ import annotations
 
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -69,11 +70,33 @@ def rigid(T: np.ndarray) -> np.ndarray:
     return out
 
 
+_normal_threads = 1  # normal_threads(n) sets it for a block
+
+
+@contextmanager
+def normal_threads(n: int):
+    """Normals estimated on `n` threads inside the block (the trajectories stage gives a lone
+    episode every core). A point's normal is its own neighbourhood's, so normals don't depend
+    on the thread count (checked by a test); the registrations' sums, which would, stay on one."""
+    global _normal_threads
+    before, _normal_threads = _normal_threads, max(1, int(n))
+    try:
+        yield
+    finally:
+        _normal_threads = before
+
+
 def _normals(points: np.ndarray, radius: float, max_nn: int = 30) -> np.ndarray:
     o3d = open3d_single_threaded()
 
     pc = _cloud(points)
-    pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=radius, max_nn=max_nn))
+    if _normal_threads > 1:
+        o3d.utility.set_max_threads(_normal_threads)
+    try:
+        pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=radius, max_nn=max_nn))
+    finally:
+        if _normal_threads > 1:
+            o3d.utility.set_max_threads(1)
     return np.asarray(pc.normals)
 
 

@@ -166,6 +166,13 @@ def test_online_sensor_depth_reads_depth_cameras_and_refuses_plain_ones(world):
             obs = runner().observe()
             assert obs["frame"].visible and set(obs["depth"]) == set(rig.camera_names)
             assert calls == {"depth_camera.read", "depth_camera.read_depth"}
+    # depth params for a perception handed in would be ignored: refused, naming where they go
+    from deploy.perception_online import OnlinePerception
+
+    online = OnlinePerception(rig, world.scene.prompts, depth_params=sensor)
+    with pytest.raises(ValueError, match="pass depth_params to the OnlinePerception you hand in"):
+        Runner(ScriptedPolicy(), rig, world.scene.prompts, robot, grip, cams, {}, p, SimClock(world),
+               perception=online, depth_params=sensor)
 
 
 def test_playback_speed_sets_the_actions_per_control_step(world):

@@ -53,8 +53,11 @@ def test_training_writes_run_files_and_is_deterministic(trained):
     assert again["train_loss"] == summary["train_loss"]
     _same_weights(run / "ema.safetensors", root / "run_b" / "ema.safetensors")
     # a finished run with the same params is not trained twice
+    (run / "checkpoint").mkdir()  # what a run of other params, interrupted in this folder, leaves
+    (run / "checkpoint" / "state.json").write_text("{}")
     reused = train_variant(ds, run, policy, train, "toy", "ours")
     assert reused["run_hash"] == summary["run_hash"] and "train_wall_s" not in reused
+    assert not (run / "checkpoint").exists()  # the folder is the finished run's bytes again
     # no timing in the run folder, so the same run makes the same bytes (DVC's hash)
     assert "train_wall_s" not in json.loads((run / "summary.json").read_text())
 

@@ -128,3 +128,76 @@ def test_a_stage_command_reports_a_dead_worker_as_an_error_line(tmp_path, monkey
     monkeypatch.setattr("stages.common.load_section", lambda stage: None)
     with pytest.raises(SystemExit, match=r"^error: depth toy: the worker died on toy/000001"):
         task_main("depth", "toy", run)
+
+
+def item_threads(_: int) -> int:
+    from pipeline.executor import threads_per_item
+
+    return threads_per_item()
+
+
+def test_a_lone_item_gets_every_workers_cores(monkeypatch):
+    from pipeline.executor import threads_per_item
+
+    monkeypatch.setenv("OCRA_WORKERS", "2")
+    assert run_map(item_threads, [0], executor=ExecutorParams()) == [2]  # an added episode, inline
+    assert run_map(item_threads, [0], workers=1, executor=ExecutorParams()) == [1]  # asked for one core
+    assert run_map(item_threads, [0, 1], workers=1, executor=ExecutorParams()) == [1, 1]
+    assert run_map(item_threads, [0, 1], executor=ExecutorParams()) == [1, 1]  # a worker per core
+    assert threads_per_item() == 1  # only while the lone item runs
+
+
+STAGE_SCRIPT = """
+import os, sys, time
+from pipeline.executor import ExecutorParams, run_map
+
+
+def nap(i):
+    open(os.path.join(sys.argv[1], f"{os.getpid()}.pid"), "w").close()
+    time.sleep(120)
+    return i
+
+
+if __name__ == "__main__":
+    run_map(nap, [0, 1], workers=2, executor=ExecutorParams())
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:  # a zombie (dead, not yet reaped by whoever adopted it) counts as gone
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in "ZX"
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_workers_die_with_a_killed_stage(tmp_path: Path):
+    """An interrupted `dvc repro` kills the stage process; its pool's workers must not live on
+    (they would go on writing into the stage's outputs)."""
+    import signal
+    import subprocess
+    import time
+
+    (tmp_path / "stage.py").write_text(STAGE_SCRIPT)
+    repo = Path(__file__).resolve().parents[2]
+    env = dict(os.environ, PYTHONPATH=str(repo), OCRA_QUIET="1")
+    stage = subprocess.Popen([sys.executable, str(tmp_path / "stage.py"), str(tmp_path)], cwd=repo, env=env)
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(tmp_path.glob("*.pid"))) < 2 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        workers = [int(p.stem) for p in tmp_path.glob("*.pid")]
+        assert len(workers) == 2 and all(map(_alive, workers))
+        stage.send_signal(signal.SIGKILL)
+        stage.wait(10)
+        deadline = time.monotonic() + 10
+        while any(map(_alive, workers)) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(map(_alive, workers)), "a worker outlived its stage"
+    finally:
+        stage.kill()
+        for p in tmp_path.glob("*.pid"):
+            try:
+                os.kill(int(p.stem), signal.SIGKILL)
+            except ProcessLookupError:
+                pass

@@ -63,6 +63,22 @@ def test_two_runs_on_the_same_clouds_give_the_same_bits():
             assert getattr(other, name).tobytes() == getattr(runs[0], name).tobytes(), name
 
 
+def test_normals_on_more_threads_give_the_same_bits():
+    """A lone episode estimates normals on every core (registrars.normal_threads); each point's
+    normal is its own neighbourhood's, so the trajectory must be the same bytes."""
+    import open3d as o3d
+
+    from pipeline.registration.registrars import normal_threads
+
+    clouds, _ = moving_object(6, n=6000)
+    one = track_clouds(clouds, TrajectoryParams(method="icp_point_to_plane", reference="model"))
+    with normal_threads(2):
+        two = track_clouds(clouds, TrajectoryParams(method="icp_point_to_plane", reference="model"))
+    assert o3d.utility.get_max_threads() == 1  # the registrations' sums stay on one thread
+    for name in ("relative", "poses", "fitness", "inlier_rmse"):
+        assert getattr(two, name).tobytes() == getattr(one, name).tobytes(), name
+
+
 def test_point_to_plane_recovers_known_motion():
     clouds, poses = moving_object(12)
     traj = track_clouds(clouds, TrajectoryParams(method="icp_point_to_plane", reference="previous"))
