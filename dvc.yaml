@@ -40,6 +40,7 @@ stages:
         - pipeline/video.py
       params:
         - depth
+        - tasks.${key}   # its `params:` (per-task perception overrides)
       outs:
         - data/depth/${key}:
             persist: true
@@ -63,6 +64,7 @@ stages:
         - pipeline/video.py
       params:
         - masks
+        - tasks.${key}   # its `params:` (per-task perception overrides)
       outs:
         - data/masks/${key}:
             persist: true
@@ -88,6 +90,7 @@ stages:
         - pipeline/video.py
       params:
         - clouds
+        - tasks.${key}   # its `params:` (per-task perception overrides)
       outs:
         - data/clouds/${key}:
             persist: true
@@ -111,6 +114,7 @@ stages:
         - pipeline/video.py
       params:
         - trajectories
+        - tasks.${key}   # its `params:` (per-task perception overrides)
       outs:
         - data/trajectories/${key}:
             persist: true

@@ -11,7 +11,7 @@ tasks:
   # demonstrations from the world sim/tasks/<world>.py, default the task's name) or a path to
   # your own recordings in the raw format. The rest is the robot-side definition deploy reads:
   # the detector's prompts (a simulated task's must equal its world's), how the dataset labels
-  # rotation (registered | none), the grasp relative to the perceived object, the release rule
+  # rotation (registered | yaw | none), the grasp relative to the perceived object, the release rule
   # (set_down | policy_force | hold).
   stack:
     source: sim
@@ -29,6 +29,22 @@ tasks:
     rotation: none
     grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10, min_height_m: 0.03}
     release: set_down
+  sweep:
+    source: sim
+    episodes: 16
+    seed: 2000
+    prompts: {manipulated: brown broom, context: [red block, white marker]}
+    rotation: yaw   # the head's heading is the task; its tilt about the thin head the clouds can't fix
+    heading_period_deg: 180   # the two-faced head looks the same turned half round
+    # on the handle: its top 3 cm give the xy (a circle fit would take in the head), 5 cm under
+    # its top, but no lower than 8 cm over the table, where the palm clears the handle's top (the
+    # online cloud misses the thin top, and a grasp at 6 cm pressed the palm on it on val); the
+    # round handle takes any yaw (the head's heading is the policy's to set)
+    grasp: {approach: top, centre: top, top_band_m: 0.03, below_top_m: 0.05, pregrasp_m: 0.10,
+            min_height_m: 0.08, offset_m: [0, 0, 0], yaw_deg: 0}
+    release: hold          # a tool task: the broom stays in hand, the trial ends with the motion
+    # the 2-3 px wide handle: the shared 1 px mask erosion strips it, leaving the head bar alone
+    params: {clouds.mask_erode_px: 0}
 
 # Where each stage's per-episode work runs (docs/scale.md): local (a process pool, one worker per
 # core) or ray (one Ray task per episode; ray.address: auto for a running cluster, unset to
@@ -311,6 +327,7 @@ train:
     default: [ours]
     stack: [ours, dp_rgb, dp_wo_oc]
     weight_sort: [ours, ours_wo_tactile]
+    sweep: [ours, dp_rgb, dp_wo_oc]
 export: {use_ema: true}
 # the LeRobot v3.0 export of each task's dataset (docs/lerobot.md)
 export_lerobot: {robot_type: ocra_object_centric, scene_cloud: false}
@@ -322,7 +339,8 @@ deploy:
     anti_windup: back_calculation, tracking_gain: 5.0}
   force: {min_n: 1.0, max_n: 20.0, ceiling_n: 30.0}
   slip: {enabled: true, friction_coefficient: 0.6, ratio_threshold: 0.8, boost_n: 2.0, decay_n_per_s: 2.0}
-  release: {below_n: 0.8, confirm_steps: 3, unloaded_fraction: 0.3, pushed_factor: 2.0, support_min_n: 0.3}
+  release: {below_n: 0.8, confirm_steps: 3, unloaded_fraction: 0.3, pushed_factor: 2.0, support_min_n: 0.3,
+    still_m_s: 0.015, still_steps: 5}   # still_*: the hold rule's end, a plan come to rest (deploy/config.py)
   safety:
     workspace_min: [-0.5, -0.5, 0.005]
     workspace_max: [0.5, 0.5, 0.6]

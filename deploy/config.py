@@ -139,6 +139,11 @@ class ReleaseParams:
     ``pushed_factor`` times it (the arm presses the object onto the support), and by at least
     ``support_min_n``. The carried shear is a running mean of the total shear while lifted.
     Tactile feedback only: with the gripper's force reading there is no shear, and the rule is off.
+
+    The ``hold`` rule (a tool kept in hand) never lets go, so its trial ends when the policy's
+    plan has come to rest: once carried, the planned gripper path slower than ``still_m_s`` for
+    ``still_steps`` consecutive control steps (a demonstrator who keeps gripping never lowers
+    the grip force, so that signal alone would run every trial to ``max_trial_s``).
     """
 
     below_n: float = 0.8
@@ -146,6 +151,8 @@ class ReleaseParams:
     unloaded_fraction: float = 0.3
     pushed_factor: float = 2.0
     support_min_n: float = 0.3
+    still_m_s: float = 0.015
+    still_steps: int = 5
 
     def __post_init__(self) -> None:
         if self.below_n <= 0:
@@ -154,6 +161,8 @@ class ReleaseParams:
             raise ValueError(f"confirm_steps: must be >= 1, got {self.confirm_steps}")
         if not 0 <= self.unloaded_fraction < 1 or self.pushed_factor <= 1 or self.support_min_n < 0:
             raise ValueError("unloaded_fraction must be in [0, 1), pushed_factor > 1, support_min_n >= 0")
+        if self.still_m_s <= 0 or self.still_steps < 1:
+            raise ValueError(f"still_m_s must be > 0 and still_steps >= 1, got {self.still_m_s}, {self.still_steps}")
 
     def supported(self, shear_total: float, carried_shear: float | None) -> bool:
         """Whether the pads' total shear says the object rests on (or is pressed onto) something."""

@@ -80,14 +80,20 @@ class OnlinePerception:
     """Stereo depth + classical masks with tracking + clouds for one set of camera frames."""
 
     def __init__(self, rig: Rig, prompts: Prompts, depth_params=None, mask_params=None, cloud_params=None,
-                 params_path=None, scene_cloud: bool = True) -> None:
+                 params_path=None, scene_cloud: bool = True, task_params: dict | None = None) -> None:
+        """``task_params``: the task's perception overrides (tasks.<task>.params, dotted keys), so
+        the loop perceives as the task's stages did; a section handed in is taken as it is."""
         from dataclasses import replace
 
         from pipeline.config import load_section
 
-        self.depth_p = depth_params or load_section("depth", params_path)
-        self.mask_p = mask_params or load_section("masks", params_path)
-        self.cloud_p = cloud_params or load_section("clouds", params_path)
+        def section(name: str):
+            mine = {k: v for k, v in (task_params or {}).items() if k.split(".")[0] == name}
+            return load_section(name, params_path, overrides=mine or None)
+
+        self.depth_p = depth_params or section("depth")
+        self.mask_p = mask_params or section("masks")
+        self.cloud_p = cloud_params or section("clouds")
         # a policy that never reads the scene cloud: back-project one pixel per view for it (its
         # voxels, outliers and FPS were a third of the clouds' time) and hand out None. The object
         # cloud is the same either way: it only reads the object params and draws its random

@@ -56,6 +56,7 @@ class ChunkPlanner:
     def __init__(self, policy, o2g: ObjectToGripper, horizon: HorizonParams, rate_hz: float,
                  data_fps: float | None = None, seed: int = 0, async_replan: bool = True) -> None:
         self.policy, self.cfg, self.o2g, self.seed = policy, policy.config, o2g, int(seed)
+        self.rate_hz = float(rate_hz)
         # one action = one frame of the demonstrations; a control step covers data_fps / rate_hz
         # of them at the demonstrations' speed, fewer at a lower playback speed (at least one)
         frames_per_step = (data_fps or rate_hz) / rate_hz * horizon.playback_speed
@@ -129,6 +130,14 @@ class ChunkPlanner:
         if self.lead and self._pending is None and len(self.plan) < self.lead:
             self._start_prediction()
         return target
+
+    def planned_speed(self, target) -> float | None:
+        """Mean speed (m/s) of the planned TCP path from this step's ``target`` on (None without
+        a plan ahead): the hold rule's sign that the motion has come to rest."""
+        path = np.array([target.T_base_tcp[:3, 3]] + [t.T_base_tcp[:3, 3] for t in self.plan])
+        if len(path) < 2:
+            return None
+        return float(np.linalg.norm(np.diff(path, axis=0), axis=1).mean() * self.rate_hz)
 
     def _await(self, pending):
         """A pending chunk's result; a held step lets the worker run while it waits."""

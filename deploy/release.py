@@ -2,7 +2,7 @@
 
     rule = ReleaseRule(spec.release, deploy_params.release, touch=True)
     rule.start(grip_n)                                  # at the grasp
-    d = rule.step(grip_n, lifted_m, shear, step)        # every control step after it
+    d = rule.step(grip_n, lifted_m, shear, step, planned_speed_m_s)  # every control step after it
     d.action in ("carry", "hold", "release", "complete")
 
 Once the object has been carried (lifted more than 2 cm after the first steps), the policy's
@@ -15,7 +15,8 @@ The rules:
   tactile only). Shear from a support pushing back is not slip: the slip reflex ignores it.
 - ``policy_force``: "release" at the confirmation only (no support check).
 - ``hold``: never opens; at the confirmation the motion has ended and the trial is "complete"
-  (a tool the robot keeps in hand).
+  (a tool the robot keeps in hand). So does a plan come to rest: once carried, the planned
+  path slower than ``release.still_m_s`` for ``release.still_steps`` steps (``planned_speed_m_s``).
 
 Without touch (``touch=False``: a policy that takes no tactile input, where the runner never
 reads the pads) there is no shear to see a support in, so ``set_down`` acts as ``policy_force``.
@@ -55,10 +56,18 @@ class ReleaseRule:
         self.low_steps = 0
         self.max_lift = 0.0
         self.carried_shear: float | None = None  # running mean of the total pad shear while carried
+        self.still_steps = 0
 
-    def step(self, grip_n: float, lifted_m: float, shear: np.ndarray, step: int) -> ReleaseDecision:
+    def step(self, grip_n: float, lifted_m: float, shear: np.ndarray, step: int,
+             planned_speed_m_s: float | None = None) -> ReleaseDecision:
+        """``planned_speed_m_s``: the planned gripper path's mean speed ahead (the hold rule's rest)."""
         self.max_lift = max(self.max_lift, float(lifted_m))
         carried = step > SETTLE_STEPS and self.max_lift > CARRIED_LIFT_M
+        if self.rule == "hold":
+            still = carried and planned_speed_m_s is not None and planned_speed_m_s < self.p.still_m_s
+            self.still_steps = self.still_steps + 1 if still else 0
+            if self.still_steps >= self.p.still_steps:  # (no support check under this rule)
+                return ReleaseDecision("complete", self.grip_set, shear, "hold: the plan came to rest")
         supported = self._supported(carried, lifted_m, shear)
         slip_shear = np.zeros_like(shear) if supported else shear
         if not (carried and grip_n < self.p.below_n):

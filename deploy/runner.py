@@ -102,7 +102,8 @@ class Runner:
             raise ValueError("Runner: pass depth_params to the OnlinePerception you hand in "
                              "(OnlinePerception(rig, prompts, depth_params=...)), not to the Runner as well")
         self.perception = perception or OnlinePerception(rig, prompts, depth_params=depth_params,
-                                                         scene_cloud=SCENE_CLOUD in self.cfg.input_keys)
+                                                         scene_cloud=SCENE_CLOUD in self.cfg.input_keys,
+                                                         task_params=self.spec.params)
         self.reads_depth = bool(getattr(self.perception, "needs_depth", False))
         if self.reads_depth:  # refused before the robot moves, not at the first observation
             for name, cam in cameras.items():
@@ -281,7 +282,8 @@ class Runner:
         normal, shear = self.check_safety(obs)
         target = self.planner.next_target()
         lifted = float(self.object_pose(obs)[2, 3] - self._T_world_object0[2, 3])
-        decision = self.release_rule.step(float(target.grip_force_n), lifted, shear, self.result.steps)
+        decision = self.release_rule.step(float(target.grip_force_n), lifted, shear, self.result.steps,
+                                          self.planner.planned_speed(target))
         command = float("nan")
         if decision.action == "carry":
             self.move(target.T_base_tcp, obs)
@@ -317,7 +319,8 @@ class Runner:
 
     def move(self, T_base_tcp: np.ndarray, obs) -> None:
         start = self._last_target if self._last_target is not None else obs["robot"].T_base_tcp
-        safe = self.safety.limit_target(start, T_base_tcp)
+        pivot = np.linalg.inv(self.o2g.T_object_gripper)[:3, 3] if self.o2g.grasped else None  # the object's origin
+        safe = self.safety.limit_target(start, T_base_tcp, pivot_tcp=pivot)
         self.robot.move_to(safe)
         self._last_target = safe
 

@@ -12,6 +12,10 @@ Checks (parameters: ``deploy.safety`` and ``deploy.force``):
 - step size: translation and rotation per control step are clamped to
   ``max_step_translation_m`` / ``max_step_rotation_deg``; a step more than
   ``gross_step_factor`` times a limit is a fault (a pose flip, a bad estimate) and stops.
+  With a held object (``pivot_tcp``: its origin in the TCP frame) a clamped step is the same
+  fraction of the object's own motion, a turn about its origin and a translation of it, so
+  the object stays on the path the policy planned for it, only slower (clamping the TCP's
+  turn and translation apart would swing a tool held far from its origin off that path).
 - force ceiling: a grip command never exceeds ``force.ceiling_n`` (clamped); a MEASURED
   force above the ceiling stops and opens the gripper (something is being crushed).
 - object lost: no object in ``object_lost_frames`` consecutive frames stops.
@@ -121,13 +125,17 @@ class SafetyMonitor:
 
     # ------------------------------------------------------------------ motion
 
-    def limit_target(self, T_base_from, T_base_target) -> np.ndarray:
+    def limit_target(self, T_base_from, T_base_target, pivot_tcp=None) -> np.ndarray:
         """A safe TCP target (base frame) for one control step from ``T_base_from`` (the last
-        commanded target, or the measured TCP pose on the first step).
+        commanded target, or the measured TCP pose on the first step). ``pivot_tcp``: the held
+        object's origin in the TCP frame, about which a clamped step turns (module docstring).
 
         Step limits apply first, then the workspace box; the box is convex and the start is
         inside it, so projecting onto it can only shorten the step.
         """
+        if pivot_tcp is not None:
+            return self._limit_about(np.asarray(T_base_from, float), np.asarray(T_base_target, float),
+                                     np.asarray(pivot_tcp, float))
         T0 = np.asarray(T_base_from, dtype=np.float64)
         T1 = np.asarray(T_base_target, dtype=np.float64)
         if T1.shape != (4, 4) or not np.all(np.isfinite(T1)):
@@ -162,6 +170,45 @@ class SafetyMonitor:
         R = so3_exp(omega) @ R0
         t = self._inside_workspace(t0 + step)
         return make_T(R, t)
+
+    def _limit_about(self, T0: np.ndarray, T1: np.ndarray, pivot: np.ndarray) -> np.ndarray:
+        """The step from T0 to T1 as the held object's motion (its origin T @ pivot), scaled by
+        the largest fraction whose TCP step is within both limits (bisection: the TCP's path
+        along the object's screw is not straight)."""
+        if T1.shape != (4, 4) or not np.all(np.isfinite(T1)):
+            raise SafetyStop(StopReason.INVALID_TARGET, f"TCP target is not a finite 4x4 transform: {T1!r}")
+        p, gross = self.params, self.params.gross_step_factor
+        o0, o1 = T0[:3, :3] @ pivot + T0[:3, 3], T1[:3, :3] @ pivot + T1[:3, 3]
+        omega = so3_log(T1[:3, :3] @ T0[:3, :3].T)
+        angle = math.degrees(float(np.linalg.norm(omega)))
+        dist = float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]))
+        if dist > gross * p.max_step_translation_m:
+            raise SafetyStop(StopReason.STEP_TRANSLATION, f"step of {dist * 1000:.0f} mm exceeds {gross:g}x the "
+                                                          f"{p.max_step_translation_m * 1000:.0f} mm limit")
+        if angle > gross * p.max_step_rotation_deg:
+            raise SafetyStop(StopReason.STEP_ROTATION, f"rotation of {angle:.1f} deg exceeds {gross:g}x the "
+                                                       f"{p.max_step_rotation_deg:g} deg limit")
+
+        def at(s: float) -> np.ndarray:  # the TCP with the object moved by the fraction s
+            R = so3_exp(omega * s) @ T0[:3, :3]
+            return make_T(R, o0 + s * (o1 - o0) - R @ pivot)
+
+        def ok(s: float) -> bool:
+            return (np.linalg.norm(at(s)[:3, 3] - T0[:3, 3]) <= p.max_step_translation_m + 1e-9
+                    and s * angle <= p.max_step_rotation_deg + 1e-9)
+
+        s = 1.0
+        if not ok(1.0):
+            lo, hi = 0.0, 1.0
+            for _ in range(30):
+                lo, hi = ((lo + hi) / 2, hi) if ok((lo + hi) / 2) else (lo, (lo + hi) / 2)
+            s = lo
+            why = StopReason.STEP_ROTATION if angle * s >= p.max_step_rotation_deg - 1e-6 else StopReason.STEP_TRANSLATION
+            self.events.append(SafetyEvent(why, f"step {dist * 1000:.1f} mm, {angle:.1f} deg scaled by {s:.2f} "
+                                                "about the held object's origin"))
+        T = at(s)
+        T[:3, 3] = self._inside_workspace(T[:3, 3])
+        return T
 
     def _inside_workspace(self, t: np.ndarray) -> np.ndarray:
         lo = np.asarray(self.params.workspace_min)

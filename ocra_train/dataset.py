@@ -111,9 +111,10 @@ def object_centroids(object_cloud: np.ndarray, n_valid: np.ndarray | None, min_p
 
 
 def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetParams, index: int,
-                 rotation: str = "registered") -> dict:
+                 rotation: str = "registered", heading_period_deg: float = 360.0) -> dict:
     """One episode's per-frame arrays (T, ...) under the dataset keys, plus its tactile cell size.
-    `rotation` "none" keeps the first frame's orientation throughout (tasks.<task>.rotation)."""
+    `rotation` "none" keeps the first frame's orientation throughout, "yaw" only the heading
+    (`heading_track`, modulo `heading_period_deg`) (tasks.<task>.rotation)."""
     try:
         clouds, _ = store.read_zarr(src.clouds, ["object_cloud", "scene_cloud", "n_valid"])
         traj, _ = store.read_zarr(src.trajectory)
@@ -131,11 +132,14 @@ def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetPar
     bad = None
     if "flagged" in traj and "recovered" in traj:  # registration's quality gate, per step
         bad = np.asarray(traj["flagged"], bool) & ~np.asarray(traj["recovered"], bool)
+    registered = poses.copy()
     poses, replaced = clean_trajectory(poses, bad, params.max_step_rotation_deg, params.max_step_translation_m,
                                        params.smooth_steps, object_centroids(obj, clouds["n_valid"]),
                                        params.anchor_window)
     if rotation == "none":
         poses[:, :3, :3] = poses[0, :3, :3]
+    elif rotation == "yaw":
+        poses[:, :3, :3] = heading_track(registered[:, :3, :3], heading_period_deg, params.smooth_steps)
     out = {
         POINT_CLOUD: _subsample(obj, params.n_points, params.split_seed + 2 * index),
         SCENE_CLOUD: _subsample(scene[..., :3], params.n_scene_points, params.split_seed + 2 * index + 1),
@@ -160,8 +164,69 @@ def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetPar
         frames = read_video(src.episode.video_path(cam), expected_frames=T)
         out[image_key(cam)] = resize_rgb(frames, params.image_size)
     truth = read_truth_object_poses(src.episode)  # metrics only: how far the labels are from the truth
-    label_err = label_position_error_mm(poses, truth) if truth is not None and len(truth) == T else None
-    return {"arrays": out, "cell_mm": cell_mm, "replaced_steps": int(replaced.sum()), "label_err_mm": label_err}
+    has_truth = truth is not None and len(truth) == T
+    label_err = label_position_error_mm(poses, truth) if has_truth else None
+    label_rot = None
+    if has_truth:
+        label_rot = (heading_error_deg(poses, truth, heading_period_deg) if rotation == "yaw"
+                     else label_rotation_error_deg(poses, truth))
+    return {"arrays": out, "cell_mm": cell_mm, "replaced_steps": int(replaced.sum()), "label_err_mm": label_err,
+            "label_rot_err_deg": label_rot}
+
+
+def heading_track(R: np.ndarray, period_deg: float = 360.0, window: int = 1) -> np.ndarray:
+    """(T, 3, 3) registered rotations kept to their turn about the world's z since frame 0, for
+    `rotation: yaw` (a tool held upright and moved on a table, whose tilt its thin parts cannot
+    fix but whose heading is the task). Each frame's dR = R_t R_0^T gives the heading of the turn
+    about z nearest it (least squares: theta = atan2(dR_10 - dR_01, dR_00 + dR_11)); the headings
+    are unwrapped modulo `period_deg` (the turn under which the object looks the same: 180 for
+    a two-faced broom head, whose registration may settle on either face), smoothed over
+    `window` frames, and applied to R_0.
+
+    The registered rotations, not the cleaned ones: frame-to-model tracking is drift-free, while
+    the cleaning bridges steps past `max_step_rotation_deg` from their neighbours, which loses
+    most of a fast turn (the sweep's reach turns the broom up to 150 degrees in under a second)."""
+    dR = R @ np.swapaxes(R[:1], 1, 2)
+    theta = np.unwrap(np.arctan2(dR[:, 1, 0] - dR[:, 0, 1], dR[:, 0, 0] + dR[:, 1, 1]), period=np.radians(period_deg))
+    if window > 1:
+        pad = window // 2
+        theta = np.convolve(np.pad(theta, pad, mode="edge"), np.ones(window) / window, mode="valid")
+    c, s = np.cos(theta), np.sin(theta)
+    Rz = np.zeros_like(R)
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+    return Rz @ R[:1]
+
+
+def heading_error_deg(poses: np.ndarray, truth_poses: np.ndarray, period_deg: float = 360.0) -> float:
+    """Median over frames of the difference (modulo `period_deg`) between the labelled and the
+    true heading turn since frame 0: a yaw label's own error."""
+    def heading(P):
+        dR = P[:, :3, :3] @ P[0, :3, :3].T
+        return np.arctan2(dR[:, 1, 0] - dR[:, 0, 1], dR[:, 0, 0] + dR[:, 1, 1])
+
+    period = np.radians(period_deg)
+    diff = np.abs((heading(poses) - heading(truth_poses) + period / 2) % period - period / 2)
+    return float(np.degrees(np.median(diff)))
+
+
+def label_rotation_error_deg(poses: np.ndarray, truth_poses: np.ndarray) -> float:
+    """Median over frames of the angle between the labelled and the true turn since frame 0
+    (R_t R_0^T; both frames' axes differ, their turns compare)."""
+    est = poses[:, :3, :3] @ poses[0, :3, :3].T
+    true = truth_poses[:, :3, :3] @ truth_poses[0, :3, :3].T
+    cos = (np.trace(np.swapaxes(est, 1, 2) @ true, axis1=1, axis2=2) - 1.0) / 2.0
+    return float(np.degrees(np.median(np.arccos(np.clip(cos, -1.0, 1.0)))))
+
+
+def _label_errors(pos_mm: list[float], rot_deg: list[float], rotation: str) -> dict:
+    """The labels against the truth, over episodes: each episode's largest position error and,
+    for labels that turn, its median turn error."""
+    out = {}
+    if pos_mm:
+        out = {"label_pos_err_mm_max_median": float(np.median(pos_mm)), "label_pos_err_mm_max": float(np.max(pos_mm))}
+    if rot_deg and rotation != "none":
+        out.update(label_rot_err_deg_median=float(np.median(rot_deg)), label_rot_err_deg_max=float(np.max(rot_deg)))
+    return out
 
 
 def label_position_error_mm(poses: np.ndarray, truth_poses: np.ndarray) -> float:
@@ -180,10 +245,11 @@ def build_dataset(
     task: str,
     manifest: dict | None = None,
     rotation: str = "registered",
+    heading_period_deg: float = 360.0,
 ) -> dict:
     """Write the dataset Zarr at `out_path`; returns a summary (episodes, frames, split).
     The labels' rotation is the task's (`tasks.<task>.rotation`, pipeline/tasks.py): "registered"
-    labels the trajectory's SE(3) rotation; "none" keeps the first frame's orientation (the
+    labels the trajectory's SE(3) rotation; "yaw" its heading only (`heading_track`); "none" keeps the first frame's orientation (the
     object keeps its orientation in the task's demonstrations, e.g. an upright cup carried and
     set down: registering a symmetric, partly seen cup tilts by 15-20 deg over a demo that never
     tilts it, and a policy trained on that tilts the gripper, docs/policy.md)."""
@@ -197,15 +263,16 @@ def build_dataset(
         raise DatasetError(f"task {task}: episodes {missing} have no tactile_forces artifact but others do")
     if rotation not in ROTATION_MODES:
         raise DatasetError(f"task {task}: rotation must be one of {', '.join(ROTATION_MODES)}, got {rotation!r}")
-    episodes, cell_mm, replaced, label_err = [], None, 0, []
+    episodes, cell_mm, replaced, label_err, label_rot = [], None, 0, [], []
     with progress_bar(f"dataset {task}", total=len(sources)) as advance:
         for i, src in enumerate(sources):
-            ep = load_episode(src, cameras, params, i, rotation)
+            ep = load_episode(src, cameras, params, i, rotation, heading_period_deg)
             episodes.append(ep["arrays"])
             cell_mm = ep["cell_mm"] if ep["cell_mm"] is not None else cell_mm
             replaced += ep["replaced_steps"]
             if ep["label_err_mm"] is not None:
                 label_err.append(ep["label_err_mm"])
+                label_rot.append(ep["label_rot_err_deg"])
             advance()
     lengths = [len(e[ACTION]) for e in episodes]
     train, val = split_episodes(len(episodes), params.val_fraction, params.split_seed)
@@ -230,6 +297,7 @@ def build_dataset(
         "fps": fps,
         "action_mode": params.action,
         "rotation": rotation,
+        **({"heading_period_deg": float(heading_period_deg)} if rotation == "yaw" else {}),
         "image_size": params.image_size,
         "has_tactile": bool(all(has_tactile)),
         "n_pads": int(episodes[0][TACTILE].shape[1]) if all(has_tactile) else 0,
@@ -244,9 +312,7 @@ def build_dataset(
         "replaced_steps": replaced,  # trajectory steps bridged by the cleaning
         "has_tactile": attrs["has_tactile"],
     }
-    if label_err:  # per episode the labelled track's largest position error against the truth
-        summary["label_pos_err_mm_max_median"] = float(np.median(label_err))
-        summary["label_pos_err_mm_max"] = float(np.max(label_err))
+    summary.update(_label_errors(label_err, label_rot, rotation))
     frame_axes = {k: (1 if k.startswith("data/") else 0) for k in arrays}
     manifest = None if manifest is None else {**manifest, "summary": summary}  # lets a cache hit report it
     store.write_zarr(out_path, arrays, attrs=attrs, frame_axes=frame_axes, manifest=manifest)

@@ -16,22 +16,31 @@ module in sim/tasks/ named by `world` (default: the task's own name).
         episodes: 12
         seed: 0
         prompts: {manipulated: red cup, context: [brown box]}
-        rotation: none                     # registered | none
+        rotation: none                     # registered | yaw | none
         grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10}
         release: set_down                  # set_down | policy_force | hold
+        params: {clouds.mask_erode_px: 0}  # this task's perception params, dotted keys (optional)
+
+`params` sets perception params for one task only (``PERCEPTION_SECTIONS``), as `dvc exp run -S`
+names them: what a thin tool's clouds need, say, without re-running every other task's chain
+(a key in the shared section re-hashes every task's episodes). The stages and the runner's online
+perception read a section through ``task_section``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from pipeline.config import ParamsError, load_section, register_section_type
 from pipeline.formats import Prompts
 
 DATA_ROOT = Path("data")
 
-ROTATION_MODES = ("registered", "none")
+# registered: the registered SE(3) rotation; yaw: only its turn about the world's z (a tool held
+#   upright: ocra_train.dataset.heading_track); none: the first frame's orientation throughout
+ROTATION_MODES = ("registered", "yaw", "none")
 GRASP_APPROACHES = ("top",)
 # fit: the centre of the object's visible side (a circle fit: a cup); top: the centre of its
 #   highest points (within ``top_band_m`` of its top: an upright handle, e.g. a broom's)
@@ -41,6 +50,9 @@ GRASP_CENTRES = ("fit", "top")
 # policy_force: release only when the policy's force stays low (no tactile support check);
 # hold: never release (a tool task: the trial completes when the motion ends).
 RELEASE_RULES = ("set_down", "policy_force", "hold")
+# the sections a task's `params` may set (the per-episode perception chain and the runner's
+# online perception read them; simulation and training read theirs whole)
+PERCEPTION_SECTIONS = ("depth", "masks", "clouds", "trajectories")
 
 
 @dataclass(frozen=True)
@@ -90,11 +102,21 @@ class TaskSpec:
     seed: int = 0  # first simulation seed; episode i uses seed + i
     world: str | None = None  # sim/tasks/<world>.py; default: the task's own name
     prompts: PromptSpec | None = None  # None: a simulated task's world says them
-    rotation: str = "registered"  # how the dataset labels rotation (none: translation only)
+    rotation: str = "registered"  # how the dataset labels rotation (yaw: heading only; none: translation only)
     grasp: GraspSpec = field(default_factory=GraspSpec)
     release: str = "set_down"
+    params: dict[str, Any] = field(default_factory=dict)  # perception params for this task: {"clouds.x": v}
+    # rotation: yaw: the turn about z under which the object looks the same (a two-faced broom
+    # head: 180); its registered heading is unwrapped modulo it
+    heading_period_deg: float = 360.0
 
     def __post_init__(self) -> None:
+        if not 0 < self.heading_period_deg <= 360:
+            raise ValueError(f"heading_period_deg must be in (0, 360], got {self.heading_period_deg}")
+        for key in self.params:
+            if str(key).split(".")[0] not in PERCEPTION_SECTIONS or "." not in str(key):
+                raise ValueError(f"params: {key!r} is not a dotted key of a perception section "
+                                 f"({', '.join(PERCEPTION_SECTIONS)}), e.g. 'clouds.mask_erode_px'")
         if self.episodes <= 0:
             raise ValueError(f"episodes must be positive, got {self.episodes}")
         if self.rotation not in ROTATION_MODES:
@@ -108,6 +130,10 @@ class TaskSpec:
 
     def world_name(self, task: str) -> str:
         return self.world or task
+
+    def overrides(self, section: str) -> dict[str, Any]:
+        """This task's dotted overrides of one params section (empty: the shared section)."""
+        return {k: v for k, v in self.params.items() if k.split(".")[0] == section}
 
 
 register_section_type("tasks", dict[str, TaskSpec])
@@ -125,6 +151,12 @@ def task_spec(task: str, path=None) -> TaskSpec:
     if task not in tasks:
         raise ParamsError(f"params.yaml: tasks.{task} is not defined; defined: {', '.join(tasks)}")
     return tasks[task]
+
+
+def task_section(section: str, task: str, path=None):
+    """A params section as one task's stages see it: the shared section with the task's
+    `params` applied (validated as a whole)."""
+    return load_section(section, path, overrides=task_spec(task, path).overrides(section) or None)
 
 
 def raw_dir(task: str) -> Path:

@@ -26,10 +26,10 @@ from typing import Any
 import numpy as np
 
 from pipeline import store
-from pipeline.config import ParamsError, load_section
+from pipeline.config import ParamsError
 from pipeline.executor import WorkerDied, run_map
 from pipeline.formats import Episode, FormatError, list_episodes
-from pipeline.tasks import metrics_path, raw_dir, stage_dir
+from pipeline.tasks import metrics_path, raw_dir, stage_dir, task_section
 from pipeline.video import VideoError
 
 
@@ -201,7 +201,7 @@ def task_main(stage: str, task: str, run: Callable[..., dict], errors: tuple[typ
     a worker that died on an episode (WorkerDied names the episode)."""
     try:
         folders = {f"{up}_dir": stage_dir(up, task) for up in upstream}
-        metrics = run(raw_dir(task), stage_dir(stage, task), load_section(stage), workers, **folders)
+        metrics = run(raw_dir(task), stage_dir(stage, task), task_section(stage, task), workers, **folders)
     except (ParamsError, FormatError, VideoError, WorkerDied, *errors) as e:
         raise SystemExit(f"error: {e}") from None
     store.write_json_metrics(metrics_path(stage, task), metrics)

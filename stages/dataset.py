@@ -24,24 +24,29 @@ STAGE = "dataset"
 
 
 def run(task: str, raw: Path, clouds: Path, trajectories: Path, tactile_forces: Path | None, out: Path,
-        params=None, rotation: str | None = None) -> dict:
+        params=None, rotation: str | None = None, heading_period_deg: float | None = None) -> dict:
     """Build (or keep, when inputs and params are unchanged) the dataset of one task; its labels'
     rotation mode is the task's spec's (``rotation``, else params.yaml's tasks.<task>.rotation)."""
     from ocra_train.dataset import build_dataset, episode_sources
 
     params = params if params is not None else load_section(STAGE)
     rotation = rotation if rotation is not None else task_spec(task).rotation
+    # a yaw label's period (the object's own symmetry) is named beside it; the other modes have none
+    period = {}
+    if rotation == "yaw":
+        period = {"heading_period_deg": heading_period_deg if heading_period_deg is not None
+                  else task_spec(task).heading_period_deg}
     tactile = Path(tactile_forces) if tactile_forces is not None and Path(tactile_forces).is_dir() else None
     sources = episode_sources(list_episodes(raw), Path(clouds), Path(trajectories), tactile)
     inputs = {"raw": raw, "clouds": clouds, "trajectories": trajectories}
     if tactile is not None:
         inputs["tactile_forces"] = tactile
     # the task's rotation mode (its spec's) is named beside the params
-    manifest = store.make_manifest(STAGE, {"dataset": params, "rotation": rotation}, inputs)
+    manifest = store.make_manifest(STAGE, {"dataset": params, "rotation": rotation, **period}, inputs)
     if store.is_fresh(out, manifest) and "summary" in (store.read_manifest(out) or {}):
         return store.read_manifest(out)["summary"]
     store.clean_stale_temporaries(Path(out).parent)
-    return build_dataset(sources, out, params, task, manifest=manifest, rotation=rotation)
+    return build_dataset(sources, out, params, task, manifest=manifest, rotation=rotation, **period)
 
 
 def main(task: str = typer.Option(..., help="task name from params.yaml")) -> None:

@@ -43,7 +43,7 @@ from ocra_policy.config import VARIANT_TITLES
 from pipeline import store
 from pipeline.config import ParamsError, load_section
 from pipeline.stats import split_row, wilson_interval
-from pipeline.tasks import TaskSpec, frozen_dir, load_tasks, metrics_path, task_spec
+from pipeline.tasks import TaskSpec, frozen_dir, load_tasks, metrics_path, task_section, task_spec
 
 STAGE = "evaluate"
 OUTCOMES = ("success", "process_failure", "outcome_failure")
@@ -125,7 +125,7 @@ def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim
     t0 = time.perf_counter()
     try:
         rig = world.rig()
-        depth = None if online_depth is None else replace(load_section("depth"), backend=online_depth)
+        depth = None if online_depth is None else replace(task_section("depth", task), backend=online_depth)
         robot = make_adapter("robot", "sim", deploy_params, world=world)
         gripper = make_adapter("gripper", "sim", deploy_params, world=world)
         cams = {c: make_adapter("camera", "sim", deploy_params, world=world, camera=c) for c in rig.camera_names}
@@ -157,7 +157,9 @@ def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim
             "sense_ms_p50": _p50(res.sense_ms), "step_ms": list(res.step_ms), "step_cpu_ms": list(res.step_cpu_ms),
             "perceive_ms": list(res.perceive_ms), "policy_ms": list(res.policy_ms),
             "prediction_wait_ms": list(res.prediction_wait_ms), "perceive_parts_ms": dict(res.perceive_parts_ms),
-            "prediction_wait_ms_p95": _p(res.prediction_wait_ms, 95), "events": res.events, "placed": verdict["placed"]}
+            "prediction_wait_ms_p95": _p(res.prediction_wait_ms, 95), "events": res.events,
+            # the judge's own figures: where a placed object ended; how far a pushed one went, and the stroke
+            **{k: verdict[k] for k in ("placed", "block", "stroke") if k in verdict}}
 
 
 def _p50(x) -> float | None:

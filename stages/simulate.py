@@ -41,6 +41,8 @@ def simulation_key(task: str) -> str:
 
     spec = asdict(task_spec(task))
     spec.pop("episodes")
+    for robot_side in ("params", "heading_period_deg"):  # perception's and the labels', not the simulation's
+        spec.pop(robot_side)
     return store.hash_params({"code": code_fingerprint("simulate"), "task": task, "spec": spec,
                               "simulate": asdict(load_section("simulate")),
                               "tactile_sensor": asdict(load_section("tactile_sensor"))})

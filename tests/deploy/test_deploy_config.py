@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pipeline.config import ParamsError, load_section
@@ -87,3 +88,28 @@ def test_the_paper_section_holds_the_novel_view(tmp_path):
                                               "{camera: cam1, pos: [0, -0.5, 0.4], lookat: [0, 0, 0], fovy_deg: 2}}}\n"))
     with pytest.raises(ParamsError, match="variants"):
         load_section("paper", write(tmp_path, "paper: {view_generalisation: {variants: []}}\n"))
+
+
+def test_the_hold_rule_completes_when_the_plan_comes_to_rest():
+    """A tool kept in hand: once carried, a plan slower than still_m_s for still_steps steps ends
+    the trial (the grip force never drops); before the carry, or moving, it does not."""
+    from deploy.config import ReleaseParams
+    from deploy.release import ReleaseRule
+
+    p = ReleaseParams(still_m_s=0.015, still_steps=3)
+    shear = np.zeros(2)
+    rule = ReleaseRule("hold", p, touch=True)
+    rule.start(6.0)
+    acts = [rule.step(6.0, 0.0, shear, s, 0.0).action for s in range(8)]  # at rest, never lifted
+    assert set(acts) == {"carry"}
+    acts = [rule.step(6.0, 0.05, shear, 8 + s, 0.1).action for s in range(5)]  # lifted, moving
+    assert set(acts) == {"carry"}
+    acts = [rule.step(6.0, 0.05, shear, 13 + s, v).action for s, v in enumerate([0.01, 0.01, 0.05, 0.01, 0.01])]
+    assert set(acts) == {"carry"}  # a pause shorter than still_steps
+    d = rule.step(6.0, 0.05, shear, 18, 0.01)
+    assert d.action == "complete" and "rest" in d.why and d.grip_n == 6.0
+    rule = ReleaseRule("set_down", p, touch=True)  # the other rules ignore the plan's speed
+    rule.start(6.0)
+    assert {rule.step(6.0, 0.05, shear, s, 0.0).action for s in range(10)} == {"carry"}
+    with pytest.raises(ValueError, match="still_m_s"):
+        ReleaseParams(still_steps=0)

@@ -143,3 +143,28 @@ def test_both_pads_in_one_force_batch_match_one_pad_at_a_time():
         for pad in one:
             np.testing.assert_allclose(both[pad], one[pad], atol=1e-6)
     assert np.abs(both["left"]).sum() > 0  # the moved frames load the pads
+
+
+def test_a_tasks_perception_params_reach_the_online_clouds():
+    """tasks.sweep.params (clouds.mask_erode_px: 0) is what the loop perceives with, as the
+    stages did: the broom's thin handle keeps its pixels, so its cloud has more points."""
+    from deploy.config import DeployParams
+    from deploy.interfaces import make_adapter
+    from deploy.perception_online import OnlinePerception
+    from pipeline.tasks import task_spec
+    from sim.config import SimConfig
+    from sim.robot_env import RobotWorld
+
+    params = task_spec("sweep").params
+    assert params.get("clouds.mask_erode_px") == 0
+    w = RobotWorld("sweep", 102_000, SimConfig(distractors=(1, 1)))
+    try:
+        rig = w.rig()
+        rgbs = {c: make_adapter("camera", "sim", DeployParams(), world=w, camera=c).read()[1] for c in rig.camera_names}
+        shared = OnlinePerception(rig, w.scene.prompts, scene_cloud=False)
+        mine = OnlinePerception(rig, w.scene.prompts, scene_cloud=False, task_params=params)
+        assert shared.cloud_p.mask_erode_px > 0 and mine.cloud_p.mask_erode_px == 0
+        n_shared, n_mine = (len(p.step(rgbs, seed=3).manipulated) for p in (shared, mine))
+    finally:
+        w.close()
+    assert n_mine > n_shared, (n_mine, n_shared)

@@ -78,6 +78,32 @@ def test_rotation_step_is_clamped_about_the_same_axis():
     assert [e.reason for e in m.events] == [StopReason.STEP_ROTATION]
 
 
+def test_a_clamped_step_with_a_held_object_keeps_the_object_on_its_path():
+    """A tool held 12 cm above its origin turning 40 deg about it: the step is scaled as the
+    object's own motion, so the object's origin stays on its line and the turn about it
+    matches; both limits hold, and within them nothing changes."""
+    m = monitor(max_step_translation_m=0.03, max_step_rotation_deg=15.0, gross_step_factor=4.0)
+    pivot = np.array([0.0, 0.0, -0.12])  # the object's origin, in the TCP frame
+    origin0 = START[:3, :3] @ pivot + START[:3, 3]
+    dR = so3_exp(np.radians(40.0) * np.array([1.0, 0.0, 0.0]))
+    move = np.array([0.02, 0.0, 0.0])
+    target = make_T(dR @ START[:3, :3], origin0 + move - dR @ START[:3, :3] @ pivot)
+    safe = m.limit_target(START, target, pivot_tcp=pivot)
+    turn = rotation_distance_deg(safe, START)
+    assert turn <= 15.0 + 1e-6 and np.linalg.norm(safe[:3, 3] - START[:3, 3]) <= 0.03 + 1e-6
+    s = turn / 40.0
+    origin = safe[:3, :3] @ pivot + safe[:3, 3]
+    np.testing.assert_allclose(origin, origin0 + s * move, atol=1e-6)  # on the object's planned line
+    assert len(m.events) == 1 and "held object" in m.events[0].detail
+    plain = monitor(max_step_translation_m=0.03, max_step_rotation_deg=15.0, gross_step_factor=4.0)
+    apart = plain.limit_target(START, target)  # TCP translation and turn clamped apart
+    assert np.linalg.norm(apart[:3, :3] @ pivot + apart[:3, 3] - (origin0 + s * move)) > 0.005
+    small = make_T(so3_exp(np.radians(5.0) * np.array([1.0, 0.0, 0.0])), START[:3, 3] + [0.01, 0, 0])
+    np.testing.assert_allclose(monitor().limit_target(START, small, pivot_tcp=pivot), small, atol=1e-12)
+    with pytest.raises(SafetyStop):
+        m.limit_target(START, moved(rot_deg=70.0, axis=(1, 0, 0)), pivot_tcp=pivot)
+
+
 def test_gross_rotation_step_stops():
     m = monitor(max_step_rotation_deg=15.0, gross_step_factor=3.0)
     with pytest.raises(SafetyStop) as stop:

@@ -110,7 +110,7 @@ def test_rotation_none_keeps_the_first_orientation_and_the_label_error_is_measur
     assert np.ptp(states["registered"][:, 3:], axis=0).max() > 1e-3  # the synthetic object turns
     assert np.ptp(states["none"][:, 3:], axis=0).max() < 1e-6  # ... unless rotation is "none"
     np.testing.assert_allclose(states["none"][:, :3], states["registered"][:, :3], atol=1e-6)
-    with pytest.raises(ValueError, match="rotation must be one of registered, none"):
+    with pytest.raises(ValueError, match="rotation must be one of registered, yaw, none"):
         build_dataset(sources, tmp_path / "bad.zarr", params, "toy", rotation="tilted")
     # the label error: worst distance between the labelled and the true displacement from frame 0
     truth = np.tile(np.eye(4), (3, 1, 1))
@@ -119,3 +119,37 @@ def test_rotation_none_keeps_the_first_orientation_and_the_label_error_is_measur
     est[:, :3, 3] += [0.5, 0.0, 0.0]  # another origin: the same displacements
     est[2, 1, 3] += 0.003
     assert label_position_error_mm(est, truth) == pytest.approx(3.0)
+
+
+def _rot(axis: str, deg: float) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_euler(axis, deg, degrees=True).as_matrix()
+
+
+def test_heading_track_keeps_the_turn_about_z_drops_the_tilt_and_unwraps_by_the_period():
+    """rotation: yaw (a tool held upright): each frame keeps its turn about the world's z since
+    frame 0, on frame 0's orientation; a tilt is dropped; a two-faced tool's half-turn flip of
+    the registration is unwrapped with period 180, and the label's heading error is measured."""
+    from ocra_train.dataset import heading_error_deg, heading_track
+
+    R0 = _rot("xyz", [5.0, -3.0, 40.0])
+    turns = [_rot("z", 0.0), _rot("z", 30.0), _rot("x", 8.0) @ _rot("z", -50.0), _rot("y", 6.0)]
+    R = np.stack([T @ R0 for T in turns])
+    out = heading_track(R)
+    np.testing.assert_allclose(out[0], R0, atol=1e-9)
+    np.testing.assert_allclose(out[1], R[1], atol=1e-9)  # a pure yaw passes unchanged
+    np.testing.assert_allclose(out[2], _rot("z", -50.0) @ R0, atol=1e-3)  # the tilt is gone
+    np.testing.assert_allclose(out[3], R0, atol=1e-9)  # a tilt alone: no turn
+    assert np.allclose(np.linalg.det(out), 1.0)
+    # a steady turn of 10 deg a frame to 150 deg, the registration flipped by 180 from frame 8 on
+    true = np.stack([_rot("z", 10.0 * t) for t in range(16)])
+    seen = np.stack([_rot("z", 10.0 * t + (180.0 if t >= 8 else 0.0)) for t in range(16)])
+    np.testing.assert_allclose(heading_track(seen, period_deg=180.0), true, atol=1e-9)
+    assert not np.allclose(heading_track(seen), true, atol=1e-3)  # an asymmetric object keeps the flip
+    smooth = heading_track(true, window=5)  # a moving average of a steady turn is the turn (ends held)
+    np.testing.assert_allclose(smooth[2:-2], true[2:-2], atol=1e-9)
+    poses, truth = np.tile(np.eye(4), (16, 1, 1)), np.tile(np.eye(4), (16, 1, 1))
+    poses[:, :3, :3], truth[:, :3, :3] = seen, true
+    assert heading_error_deg(poses, truth, 180.0) < 1e-6
+    assert abs(heading_error_deg(poses, truth) - 90.0) < 1e-6  # half the frames 180 off: median of 0s and 180s

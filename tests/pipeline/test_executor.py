@@ -125,7 +125,7 @@ def test_a_stage_command_reports_a_dead_worker_as_an_error_line(tmp_path, monkey
         raise WorkerDied("depth toy: the worker died on toy/000001 after 2 retries (WorkerCrashedError)")
 
     monkeypatch.setattr("stages.common.raw_dir", lambda task: tmp_path / task)
-    monkeypatch.setattr("stages.common.load_section", lambda stage: None)
+    monkeypatch.setattr("stages.common.task_section", lambda stage, task: None)
     with pytest.raises(SystemExit, match=r"^error: depth toy: the worker died on toy/000001"):
         task_main("depth", "toy", run)
 

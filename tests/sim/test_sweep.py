@@ -174,7 +174,8 @@ def test_params_entry_validates_and_its_trial_seeds_are_disjoint(tmp_path):
     path = tmp_path / "params.yaml"
     path.write_text(yaml.safe_dump(params, sort_keys=False))
     spec = task_spec("sweep", path)
-    assert spec.rotation == "registered" and spec.release == "hold" and spec.grasp.below_top_m == 0.05
+    assert spec.rotation == "yaw" and spec.heading_period_deg == 180 and spec.release == "hold"
+    assert spec.grasp.below_top_m == 0.05 and spec.grasp.min_height_m == 0.08
     world_for("sweep", path)  # prompts agree with the world's
     ev = EvaluateParams()
     for split in ("val", "test"):
