@@ -254,3 +254,47 @@ def test_the_prompts_colour_word_finds_the_whole_broom_in_a_rendered_frame(seed)
         truth = labels[c] == 1
         iou = (mask & truth).sum() / (mask | truth).sum()
         assert iou > 0.8, (c, iou)
+
+
+class LiftThenRest:
+    """Stands in for a frozen export: lift the broom 4 mm a step through the first chunks, then
+    keep it still, gripping throughout (as the demonstrator does: a tool kept in hand). Chunks of
+    8 actions, the default's length."""
+
+    def __init__(self) -> None:
+        from ocra_policy.config import PolicyConfig
+
+        self.config = PolicyConfig(tactile="none", n_obs_steps=2, horizon=16, n_action_steps=8)
+        self.calls = 0
+
+    def predict(self, window, seed=0):
+        a = np.zeros((8, 10), np.float32)
+        a[:, 3:9] = [1, 0, 0, 0, 1, 0]
+        a[:, 9] = 6.0
+        if self.calls < 3:  # (the runner's first call may be a warm-up)
+            a[:, 2] = 0.004
+        self.calls += 1
+        return a
+
+    def actions_to_poses(self, T_now, actions):
+        from pipeline.actions import actions_to_poses
+
+        return actions_to_poses(T_now, actions, "relative")
+
+
+def test_a_closed_loop_sweep_trial_ends_at_rest_and_keeps_the_judges_figures():
+    """Through stages.evaluate.run_trial with the params entry: the handle grasp lifts the broom,
+    the hold rule ends the trial once the plan rests (well before max_trial_s, the grip never
+    drops), and the trial keeps the sweep judge's own figures (no push: no coherent sweep)."""
+    from deploy.config import DeployParams
+    from deploy.evaluation_params import EvaluateParams
+    from pipeline.tasks import task_spec
+    from stages.evaluate import run_trial
+
+    spec = task_spec("sweep")
+    t = run_trial("sweep", LiftThenRest(), 102_000, EvaluateParams(trials=1, max_trial_s=12.0, video=False),
+                  DeployParams(), spec=spec)
+    assert t["completed"] and any("the plan came to rest" in e for e in t["events"]), t["events"]
+    assert t["sim_s"] < 12.0 and not t["released"]
+    assert t["outcome"] == "process_failure" and "no coherent sweep" in t["reason"], t["reason"]
+    assert t["block"]["moved_m"] < 0.01 and t["stroke"]["advance_m"] < 0.02
