@@ -166,8 +166,8 @@ def load_episode(src: EpisodeSources, cameras: Sequence[str], params: DatasetPar
     truth = read_truth_object_poses(src.episode)  # metrics only: how far the labels are from the truth
     has_truth = truth is not None and len(truth) == T
     label_err = label_position_error_mm(poses, truth) if has_truth else None
-    label_rot = None
-    if has_truth:
+    label_rot = None  # labels that turn only: "none" keeps frame 0's orientation
+    if has_truth and rotation != "none":
         label_rot = (heading_error_deg(poses, truth, heading_period_deg) if rotation == "yaw"
                      else label_rotation_error_deg(poses, truth))
     return {"arrays": out, "cell_mm": cell_mm, "replaced_steps": int(replaced.sum()), "label_err_mm": label_err,
@@ -186,8 +186,7 @@ def heading_track(R: np.ndarray, period_deg: float = 360.0, window: int = 1) -> 
     The registered rotations, not the cleaned ones: frame-to-model tracking is drift-free, while
     the cleaning bridges steps past `max_step_rotation_deg` from their neighbours, which loses
     most of a fast turn (the sweep's reach turns the broom up to 150 degrees in under a second)."""
-    dR = R @ np.swapaxes(R[:1], 1, 2)
-    theta = np.unwrap(np.arctan2(dR[:, 1, 0] - dR[:, 0, 1], dR[:, 0, 0] + dR[:, 1, 1]), period=np.radians(period_deg))
+    theta = np.unwrap(_headings(R), period=np.radians(period_deg))
     if window > 1:
         pad = window // 2
         theta = np.convolve(np.pad(theta, pad, mode="edge"), np.ones(window) / window, mode="valid")
@@ -197,15 +196,18 @@ def heading_track(R: np.ndarray, period_deg: float = 360.0, window: int = 1) -> 
     return Rz @ R[:1]
 
 
+def _headings(R: np.ndarray) -> np.ndarray:
+    """(T,) heading (rad) of the turn about z nearest each frame's dR = R_t R_0^T."""
+    dR = R @ np.swapaxes(R[:1], 1, 2)
+    return np.arctan2(dR[:, 1, 0] - dR[:, 0, 1], dR[:, 0, 0] + dR[:, 1, 1])
+
+
 def heading_error_deg(poses: np.ndarray, truth_poses: np.ndarray, period_deg: float = 360.0) -> float:
     """Median over frames of the difference (modulo `period_deg`) between the labelled and the
     true heading turn since frame 0: a yaw label's own error."""
-    def heading(P):
-        dR = P[:, :3, :3] @ P[0, :3, :3].T
-        return np.arctan2(dR[:, 1, 0] - dR[:, 0, 1], dR[:, 0, 0] + dR[:, 1, 1])
-
     period = np.radians(period_deg)
-    diff = np.abs((heading(poses) - heading(truth_poses) + period / 2) % period - period / 2)
+    diff = np.abs((_headings(poses[:, :3, :3]) - _headings(truth_poses[:, :3, :3]) + period / 2) % period
+                  - period / 2)
     return float(np.degrees(np.median(diff)))
 
 
@@ -218,13 +220,13 @@ def label_rotation_error_deg(poses: np.ndarray, truth_poses: np.ndarray) -> floa
     return float(np.degrees(np.median(np.arccos(np.clip(cos, -1.0, 1.0)))))
 
 
-def _label_errors(pos_mm: list[float], rot_deg: list[float], rotation: str) -> dict:
+def _label_errors(pos_mm: list[float], rot_deg: list[float]) -> dict:
     """The labels against the truth, over episodes: each episode's largest position error and,
     for labels that turn, its median turn error."""
     out = {}
     if pos_mm:
         out = {"label_pos_err_mm_max_median": float(np.median(pos_mm)), "label_pos_err_mm_max": float(np.max(pos_mm))}
-    if rot_deg and rotation != "none":
+    if rot_deg:
         out.update(label_rot_err_deg_median=float(np.median(rot_deg)), label_rot_err_deg_max=float(np.max(rot_deg)))
     return out
 
@@ -249,10 +251,10 @@ def build_dataset(
 ) -> dict:
     """Write the dataset Zarr at `out_path`; returns a summary (episodes, frames, split).
     The labels' rotation is the task's (`tasks.<task>.rotation`, pipeline/tasks.py): "registered"
-    labels the trajectory's SE(3) rotation; "yaw" its heading only (`heading_track`); "none" keeps the first frame's orientation (the
-    object keeps its orientation in the task's demonstrations, e.g. an upright cup carried and
-    set down: registering a symmetric, partly seen cup tilts by 15-20 deg over a demo that never
-    tilts it, and a policy trained on that tilts the gripper, docs/policy.md)."""
+    the trajectory's SE(3) rotation; "yaw" its heading only (`heading_track`); "none" the first
+    frame's orientation (an upright cup carried and set down: registering a symmetric, partly
+    seen cup tilts by 15-20 deg over a demo that never tilts it, and a policy trained on that
+    tilts the gripper, docs/policy.md)."""
     if not sources:
         raise DatasetError(f"task {task}: no episodes to build a dataset from")
     rig = read_rig(sources[0].episode.task_dir)
@@ -272,6 +274,7 @@ def build_dataset(
             replaced += ep["replaced_steps"]
             if ep["label_err_mm"] is not None:
                 label_err.append(ep["label_err_mm"])
+            if ep["label_rot_err_deg"] is not None:
                 label_rot.append(ep["label_rot_err_deg"])
             advance()
     lengths = [len(e[ACTION]) for e in episodes]
@@ -312,7 +315,7 @@ def build_dataset(
         "replaced_steps": replaced,  # trajectory steps bridged by the cleaning
         "has_tactile": attrs["has_tactile"],
     }
-    summary.update(_label_errors(label_err, label_rot, rotation))
+    summary.update(_label_errors(label_err, label_rot))
     frame_axes = {k: (1 if k.startswith("data/") else 0) for k in arrays}
     manifest = None if manifest is None else {**manifest, "summary": summary}  # lets a cache hit report it
     store.write_zarr(out_path, arrays, attrs=attrs, frame_axes=frame_axes, manifest=manifest)
