@@ -45,6 +45,16 @@ tasks:
     release: hold          # a tool task: the broom stays in hand, the trial ends with the motion
     # the 2-3 px wide handle: the shared 1 px mask erosion strips it, leaving the head bar alone
     params: {clouds.mask_erode_px: 0}
+  fragile_cup:
+    source: sim
+    episodes: 16
+    seed: 3000
+    prompts: {manipulated: red paper cup, context: [pink box]}
+    rotation: none   # the cup is carried upright, as in Stack
+    # close_min_n 0: the grasp closes with the policy's own force (the shared 5 N floor crushed
+    # every cup on val); deploy.force.min_n still holds
+    grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10, min_height_m: 0.03, close_min_n: 0.0}
+    release: set_down
 
 # Where each stage's per-episode work runs (docs/scale.md): local (a process pool, one worker per
 # core) or ray (one Ray task per episode; ray.address: auto for a running cluster, unset to
@@ -328,6 +338,7 @@ train:
     stack: [ours, dp_rgb, dp_wo_oc]
     weight_sort: [ours, ours_wo_tactile]
     sweep: [ours, dp_rgb, dp_wo_oc]
+    fragile_cup: [ours, ours_wo_tactile]
 export: {use_ema: true}
 # the LeRobot v3.0 export of each task's dataset (docs/lerobot.md)
 export_lerobot: {robot_type: ocra_object_centric, scene_cloud: false}
@@ -350,6 +361,7 @@ deploy:
     gross_step_factor: 3.0
     object_lost_frames: 5
     stale_observation_s: 0.25
+    held_floor_margin_m: 0.0   # a held object never below where it stood at the grasp (deploy/config.py)
   hardware:
     robot: sim
     gripper: sim

@@ -208,8 +208,14 @@ class SafetyParams:
     gross_step_factor: float = 3.0
     object_lost_frames: int = 5
     stale_observation_s: float = 0.25
+    # A held object's origin is kept no lower than where it stood at the grasp, less this (m):
+    # it stood on the table then, so a lower target presses it into the table (a held tool's
+    # head pushed down slides the handle up through the grip). null: no floor.
+    held_floor_margin_m: float | None = 0.0
 
     def __post_init__(self) -> None:
+        if self.held_floor_margin_m is not None and self.held_floor_margin_m < 0:
+            raise ValueError(f"held_floor_margin_m: must be >= 0 or null, got {self.held_floor_margin_m}")
         if any(lo >= hi for lo, hi in zip(self.workspace_min, self.workspace_max)):
             raise ValueError(f"workspace: min {self.workspace_min} must be below max {self.workspace_max}")
         if self.max_step_translation_m <= 0 or self.max_step_rotation_deg <= 0:

@@ -86,10 +86,10 @@ class OnlinePerception:
         from dataclasses import replace
 
         from pipeline.config import load_section
+        from pipeline.tasks import section_overrides
 
         def section(name: str):
-            mine = {k: v for k, v in (task_params or {}).items() if k.split(".")[0] == name}
-            return load_section(name, params_path, overrides=mine or None)
+            return load_section(name, params_path, overrides=section_overrides(task_params, name) or None)
 
         self.depth_p = depth_params or section("depth")
         self.mask_p = mask_params or section("masks")

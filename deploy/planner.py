@@ -75,6 +75,7 @@ class ChunkPlanner:
         self.policy_ms: list[float] = []  # per prediction, in whichever thread ran it, pauses excluded
         self.wait_ms: list[float] = []  # per control step: how long next_target waited for a chunk
         self.step = 0  # the runner's control step count (the schedule's clock)
+        self._speed_from = None  # the previous step's target position (planned_speed)
         self._nice = horizon.prediction_nice
         self._pool, self._pending = None, None
         # the background prediction's own process (deploy.prediction_process), for a policy
@@ -132,12 +133,18 @@ class ChunkPlanner:
         return target
 
     def planned_speed(self, target) -> float | None:
-        """Mean speed (m/s) of the planned TCP path from this step's ``target`` on (None without
-        a plan ahead): the hold rule's sign that the motion has come to rest."""
-        path = np.array([target.T_base_tcp[:3, 3]] + [t.T_base_tcp[:3, 3] for t in self.plan])
+        """Mean speed (m/s) of the planned TCP path from this step's ``target`` on: the hold
+        rule's sign that the motion has come to rest. With no plan ahead (the last step of a
+        chunk shorter than the lead leaves) the step into ``target`` from the previous step's;
+        None only on a trial's first step without a plan."""
+        here = target.T_base_tcp[:3, 3].copy()
+        path = [here] + [t.T_base_tcp[:3, 3] for t in self.plan]
+        if len(path) < 2 and self._speed_from is not None:
+            path = [self._speed_from, here]
+        self._speed_from = here
         if len(path) < 2:
             return None
-        return float(np.linalg.norm(np.diff(path, axis=0), axis=1).mean() * self.rate_hz)
+        return float(np.linalg.norm(np.diff(np.array(path), axis=0), axis=1).mean() * self.rate_hz)
 
     def _await(self, pending):
         """A pending chunk's result; a held step lets the worker run while it waits."""

@@ -55,7 +55,6 @@ from deploy.safety import SafetyMonitor, SafetyStop, StopReason
 from deploy.trace import TrialTrace
 from pipeline.tasks import TaskSpec
 
-GRASP_FLOOR_N = 5.0  # the grasp closes with at least this (the first chunk may predict ~0)
 OPEN_M = 0.1
 APPROACH_SPEED = 0.25  # m/s, the pre-grasp approach
 APPROACH_TURN = 1.0  # rad/s, the pre-grasp approach's turn (a yawed grasp)
@@ -237,7 +236,8 @@ class Runner:
         self.note(f"pre-grasp at {np.round(plan.T_world_grasp[:3, 3], 3).tolist()} from perception")
         self.push(self.observe())
         _, forces = self.planner.predict()
-        f0 = float(np.clip(max(float(np.max(forces)), GRASP_FLOOR_N), self.p.force.min_n, self.p.force.max_n))
+        f0 = float(np.clip(max(float(np.max(forces)), self.spec.grasp.close_min_n), self.p.force.min_n,
+                           self.p.force.max_n))
         obs = self.close_on_object(f0, max_wait_s)
         self.o2g.record_grasp(self._T_world_object0, obs["robot"].T_base_tcp)
         self.grip.reset()
@@ -320,6 +320,9 @@ class Runner:
     def move(self, T_base_tcp: np.ndarray, obs) -> None:
         start = self._last_target if self._last_target is not None else obs["robot"].T_base_tcp
         pivot = np.linalg.inv(self.o2g.T_object_gripper)[:3, 3] if self.o2g.grasped else None  # the object's origin
+        if pivot is not None and self.p.safety.held_floor_margin_m is not None:
+            floor = self.to_base(self._T_world_object0)[2, 3] - self.p.safety.held_floor_margin_m
+            T_base_tcp = self.safety.keep_above(T_base_tcp, pivot, floor)
         safe = self.safety.limit_target(start, T_base_tcp, pivot_tcp=pivot)
         self.robot.move_to(safe)
         self._last_target = safe

@@ -16,6 +16,9 @@ Checks (parameters: ``deploy.safety`` and ``deploy.force``):
   fraction of the object's own motion, a turn about its origin and a translation of it, so
   the object stays on the path the policy planned for it, only slower (clamping the TCP's
   turn and translation apart would swing a tool held far from its origin off that path).
+- held floor (``held_floor_margin_m``, off when null): with an object in hand the TCP target is
+  raised so that the object's origin is no lower than where it stood at the grasp, less the
+  margin (``keep_above``; clamped, never a stop).
 - force ceiling: a grip command never exceeds ``force.ceiling_n`` (clamped); a MEASURED
   force above the ceiling stops and opens the gripper (something is being crushed).
 - object lost: no object in ``object_lost_frames`` consecutive frames stops.
@@ -138,47 +141,44 @@ class SafetyMonitor:
                                      np.asarray(pivot_tcp, float))
         T0 = np.asarray(T_base_from, dtype=np.float64)
         T1 = np.asarray(T_base_target, dtype=np.float64)
-        if T1.shape != (4, 4) or not np.all(np.isfinite(T1)):
-            raise SafetyStop(StopReason.INVALID_TARGET, f"TCP target is not a finite 4x4 transform: {T1!r}")
         p = self.params
         t0, t1 = T0[:3, 3], T1[:3, 3]
-        R0, R1 = T0[:3, :3], T1[:3, :3]
-
-        gross = p.gross_step_factor
+        # rotation increment in world (base) axes, the same convention as the actions
+        omega, dist = self._step_sizes(T0, T1)
+        angle = math.degrees(float(np.linalg.norm(omega)))
         step = t1 - t0
-        dist = float(np.linalg.norm(step))
         limit_mm = p.max_step_translation_m * 1000
-        if dist > gross * p.max_step_translation_m:
-            detail = f"step of {dist * 1000:.0f} mm exceeds {gross:g}x the {limit_mm:.0f} mm limit"
-            raise SafetyStop(StopReason.STEP_TRANSLATION, detail)
         if dist > p.max_step_translation_m:
             step = step * (p.max_step_translation_m / dist)
             detail = f"step {dist * 1000:.1f} mm clamped to {limit_mm:.1f} mm"
             self.events.append(SafetyEvent(StopReason.STEP_TRANSLATION, detail))
-
-        # Rotation increment in world (base) axes, the same convention as the actions.
-        omega = so3_log(R1 @ R0.T)
-        angle = math.degrees(float(np.linalg.norm(omega)))
         limit_deg = p.max_step_rotation_deg
-        if angle > gross * limit_deg:
-            detail = f"rotation of {angle:.1f} deg exceeds {gross:g}x the {limit_deg:g} deg limit"
-            raise SafetyStop(StopReason.STEP_ROTATION, detail)
         if angle > limit_deg:
             omega = omega * (limit_deg / angle)
             detail = f"rotation {angle:.1f} deg clamped to {limit_deg:g} deg"
             self.events.append(SafetyEvent(StopReason.STEP_ROTATION, detail))
-        R = so3_exp(omega) @ R0
+        R = so3_exp(omega) @ T0[:3, :3]
         t = self._inside_workspace(t0 + step)
         return make_T(R, t)
 
-    def _limit_about(self, T0: np.ndarray, T1: np.ndarray, pivot: np.ndarray) -> np.ndarray:
-        """The step from T0 to T1 as the held object's motion (its origin T @ pivot), scaled by
-        the largest fraction whose TCP step is within both limits (bisection: the TCP's path
-        along the object's screw is not straight)."""
+    def keep_above(self, T_base_tcp: np.ndarray, pivot_tcp: np.ndarray, floor_z: float) -> np.ndarray:
+        """``T_base_tcp`` raised so the held object's origin (``pivot_tcp`` in the TCP frame) is
+        at least ``floor_z`` high (base frame)."""
+        z = float(T_base_tcp[:3, :3][2] @ pivot_tcp + T_base_tcp[2, 3])
+        if z >= floor_z:
+            return T_base_tcp
+        T = np.array(T_base_tcp, dtype=np.float64)
+        T[2, 3] += floor_z - z
+        self.events.append(SafetyEvent(StopReason.WORKSPACE, f"held object's origin raised {(floor_z - z) * 1000:.1f} "
+                                                             "mm to the floor where it stood at the grasp"))
+        return T
+
+    def _step_sizes(self, T0: np.ndarray, T1: np.ndarray) -> tuple[np.ndarray, float]:
+        """(rotation vector, TCP distance) of the step from T0 to T1; a target that is no
+        transform, or a step past ``gross_step_factor`` times a limit, is a stop, not a clamp."""
         if T1.shape != (4, 4) or not np.all(np.isfinite(T1)):
             raise SafetyStop(StopReason.INVALID_TARGET, f"TCP target is not a finite 4x4 transform: {T1!r}")
         p, gross = self.params, self.params.gross_step_factor
-        o0, o1 = T0[:3, :3] @ pivot + T0[:3, 3], T1[:3, :3] @ pivot + T1[:3, 3]
         omega = so3_log(T1[:3, :3] @ T0[:3, :3].T)
         angle = math.degrees(float(np.linalg.norm(omega)))
         dist = float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]))
@@ -188,6 +188,16 @@ class SafetyMonitor:
         if angle > gross * p.max_step_rotation_deg:
             raise SafetyStop(StopReason.STEP_ROTATION, f"rotation of {angle:.1f} deg exceeds {gross:g}x the "
                                                        f"{p.max_step_rotation_deg:g} deg limit")
+        return omega, dist
+
+    def _limit_about(self, T0: np.ndarray, T1: np.ndarray, pivot: np.ndarray) -> np.ndarray:
+        """The step from T0 to T1 as the held object's motion (its origin T @ pivot), scaled by
+        the largest fraction whose TCP step is within both limits (bisection: the TCP's path
+        along the object's screw is not straight)."""
+        p = self.params
+        omega, dist = self._step_sizes(T0, T1)
+        angle = math.degrees(float(np.linalg.norm(omega)))
+        o0, o1 = T0[:3, :3] @ pivot + T0[:3, 3], T1[:3, :3] @ pivot + T1[:3, 3]
 
         def at(s: float) -> np.ndarray:  # the TCP with the object moved by the fraction s
             R = so3_exp(omega * s) @ T0[:3, :3]
@@ -203,7 +213,8 @@ class SafetyMonitor:
             for _ in range(30):
                 lo, hi = ((lo + hi) / 2, hi) if ok((lo + hi) / 2) else (lo, (lo + hi) / 2)
             s = lo
-            why = StopReason.STEP_ROTATION if angle * s >= p.max_step_rotation_deg - 1e-6 else StopReason.STEP_TRANSLATION
+            turned_most = angle * s >= p.max_step_rotation_deg - 1e-6
+            why = StopReason.STEP_ROTATION if turned_most else StopReason.STEP_TRANSLATION
             self.events.append(SafetyEvent(why, f"step {dist * 1000:.1f} mm, {angle:.1f} deg scaled by {s:.2f} "
                                                 "about the held object's origin"))
         T = at(s)

@@ -83,8 +83,13 @@ class GraspSpec:
     yaw_deg: float = 0.0
     centre: str = "fit"  # where the grasp's xy comes from (GRASP_CENTRES)
     top_band_m: float = 0.03  # centre "top": the points this close to the perceived top
+    # the grasp closes with the policy's force (its first chunk's largest), at least this: that
+    # chunk is predicted before contact and may say ~0 (a fragile object's task sets it lower)
+    close_min_n: float = 5.0
 
     def __post_init__(self) -> None:
+        if not self.close_min_n >= 0:
+            raise ValueError(f"grasp.close_min_n must be >= 0 N, got {self.close_min_n}")
         if self.approach not in GRASP_APPROACHES:
             raise ValueError(f"grasp.approach must be one of {', '.join(GRASP_APPROACHES)}, got {self.approach!r}")
         if self.centre not in GRASP_CENTRES:
@@ -133,7 +138,12 @@ class TaskSpec:
 
     def overrides(self, section: str) -> dict[str, Any]:
         """This task's dotted overrides of one params section (empty: the shared section)."""
-        return {k: v for k, v in self.params.items() if k.split(".")[0] == section}
+        return section_overrides(self.params, section)
+
+
+def section_overrides(params: dict[str, Any] | None, section: str) -> dict[str, Any]:
+    """The dotted keys of ``params`` (a task's ``params``) that override ``section``."""
+    return {k: v for k, v in (params or {}).items() if k.split(".")[0] == section}
 
 
 register_section_type("tasks", dict[str, TaskSpec])

@@ -56,6 +56,8 @@ def judge_demonstration(task: str, index: int, seed: int, cfg: SimConfig | None 
                 if s > 0:
                     demo.apply(t + s * dt, data)
                 mujoco.mj_step(model, data)
+                if w.crush_n is not None:  # as sim/robot_env.py: every physics step's grip counts
+                    recorder.watch_grip(data)
     _, pad_obj = pads.world_forces(data)
     held = bool(np.any(pad_obj == 0))
     trial = Trial(scene=scene, final_poses=recorder.object_poses(data), log=recorder.log, stop_reason=None,

@@ -53,6 +53,8 @@ class TrialLog:
     held_then_free_above_m: float = 0.0  # highest the object was in the air with no pad on it
     carried: bool = False  # both pads held the object while it was lifted
     dropped_above_m: float = 0.0  # highest it fell from after being carried, away from the target
+    peak_grip_n: float = 0.0  # the hardest one pad pressed the object (every step; every physics step
+    # in a world with CRUSH_N, sim/trial_recorder.py)
     samples: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
 

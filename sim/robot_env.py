@@ -155,6 +155,8 @@ class RobotWorld:
             T[:3, 3] = (1 - s) * self._from[:3, 3] + s * self._target[:3, 3]
             self.set_mocap(T)
             mujoco.mj_step(self.model, self.data)
+            if self.world.crush_n is not None:  # a fragile object: every physics step's grip counts
+                self._recorder.watch_grip(self.data)
         self._from = self._target.copy()
         self._record()
 

@@ -4,12 +4,14 @@
 from the current state: the manipulated object's lift and tilt, the largest force between the
 gripper's non-pad parts and an object the task is not meant to move, whether both pads carried
 the object, how high it was in the air with no pad on it, and (after a carry, away from the
-target) how far it fell. A world with an ``observe(log, scene, poses, t)`` entry then adds its
-own series (sim/tasks/sweep.py: the broom head's height and progress).
+target) how far it fell, and the hardest one pad pressed the object. A world with an
+``observe(log, scene, poses, t)`` entry then adds its own series (sim/tasks/sweep.py: the broom
+head's height and progress).
 
 The robot's world (sim/robot_env.py) records once per control step; ``sim.demo_judge`` records
 a demonstration once per frame with the same code, so the demonstrator and the policy are
-judged alike.
+judged alike. A world with ``CRUSH_N`` (a fragile object) also has ``watch_grip(data)`` called
+after every physics step, so a squeeze between two records still counts.
 """
 
 from __future__ import annotations
@@ -43,9 +45,26 @@ class TrialRecorder:
         self.robot_geoms = {g for g in range(model.ngeom) if model.body(model.geom_bodyid[g]).name in sp.bodies}
         self.pad_geoms = [model.geom(g).id for g in sp.pad_geoms]
         self.movable = {k for k, o in enumerate(scene.objects) if o.name in world.movable_context}
+        self._f6 = np.zeros(6)
 
     def object_poses(self, data: mujoco.MjData) -> np.ndarray:
         return np.stack([body_pose(data, b) for b in self.obj_bodies])
+
+    def grip_n(self, data: mujoco.MjData) -> float:
+        """The larger of the two pads' total normal force on the manipulated object."""
+        per_pad = dict.fromkeys(self.pad_geoms, 0.0)
+        for i in range(data.ncon):
+            c = data.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            pad, other = (g1, g2) if g1 in per_pad else (g2, g1)
+            if pad in per_pad and self.geom_obj.get(other, -1) == 0:
+                mujoco.mj_contactForce(self.model, data, i, self._f6)
+                per_pad[pad] += float(abs(self._f6[0]))
+        return max(per_pad.values())
+
+    def watch_grip(self, data: mujoco.MjData) -> None:
+        """Update the peak grip only (called between records, after physics steps)."""
+        self.log.peak_grip_n = max(self.log.peak_grip_n, self.grip_n(data))
 
     def record(self, data: mujoco.MjData, t: float) -> None:
         poses, lg = self.object_poses(data), self.log
@@ -71,6 +90,8 @@ class TrialRecorder:
                 continue  # the task pushes this one
             mujoco.mj_contactForce(self.model, data, i, f6)
             lg.collision_n = max(lg.collision_n, float(abs(f6[0])))
+        if pads_on:
+            self.watch_grip(data)
         if len(pads_on) == len(self.pad_geoms) and lift > LIFTED_M:
             lg.carried = True
         if not pads_on and lift > LIFTED_M:  # the object is up in the air with no pad on it

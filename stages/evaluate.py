@@ -158,8 +158,9 @@ def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim
             "perceive_ms": list(res.perceive_ms), "policy_ms": list(res.policy_ms),
             "prediction_wait_ms": list(res.prediction_wait_ms), "perceive_parts_ms": dict(res.perceive_parts_ms),
             "prediction_wait_ms_p95": _p(res.prediction_wait_ms, 95), "events": res.events,
-            # the judge's own figures: where a placed object ended; how far a pushed one went, and the stroke
-            **{k: verdict[k] for k in ("placed", "block", "stroke") if k in verdict}}
+            # the judge's own figures: where a placed object ended; how far a pushed one went, and the
+            # stroke; how hard a fragile one was gripped
+            **{k: verdict[k] for k in ("placed", "block", "stroke", "grip") if k in verdict}}
 
 
 def _p50(x) -> float | None:

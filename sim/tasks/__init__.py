@@ -30,6 +30,9 @@ and optionally
                                 world's own series to ``log.extra`` for its judge (sweep: the
                                 broom head's height and progress)
     ASSETS: str                 extra MJCF <asset> entries (textures, materials) the scene uses
+    CRUSH_N: float              the manipulated object is fragile: the recorder watches the grip
+                                every physics step (sim/trial_recorder.py) and the world's judge
+                                fails a pad force past this (sim/tasks/fragile_cup.py)
 """
 
 from __future__ import annotations
@@ -56,6 +59,7 @@ class World:
     duration_s: float
     movable_context: tuple[str, ...]
     assets: str
+    crush_n: float | None = None  # CRUSH_N: watch the grip every physics step
 
     def scene(self, rng, cfg, variant):
         return self.module.scene(rng, cfg, variant)
@@ -117,7 +121,11 @@ def load_world(name: str) -> World:
     if unknown:
         raise ValueError(f"task world {name!r}: MOVABLE_CONTEXT names {unknown}, which are not context "
                          f"prompts ({list(prompts.context)})")
-    return World(name, module, prompts, duration, movable, str(getattr(module, "ASSETS", "")))
+    crush = getattr(module, "CRUSH_N", None)
+    if crush is not None and not float(crush) > 0:
+        raise ValueError(f"task world {name!r}: CRUSH_N must be a positive force in N, got {crush}")
+    return World(name, module, prompts, duration, movable, str(getattr(module, "ASSETS", "")),
+                 None if crush is None else float(crush))
 
 
 def _spec(task: str, params_path=None):

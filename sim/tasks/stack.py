@@ -26,9 +26,9 @@ BOX_MASS = 0.4
 CUP_INERTIA_SCALE = 1.6  # an empty thin-walled cup (sim.scenes.cup_xml)
 
 
-def scene(rng: np.random.Generator, cfg, variant: str | None = None) -> Layout:
-    if variant is not None:
-        raise ValueError(f"stack has no scene variants, got {variant!r}")
+def cup_beside_box(rng: np.random.Generator, box_half) -> tuple[float, float, float, float, float]:
+    """(cup x, cup y, box x, box y, box yaw): the cup left or right of the box (drawn), the open
+    fingers' reach clear of it (Stack's layout; Fragile Cup's too)."""
     side = 1.0 if rng.random() < 0.5 else -1.0  # cup on the left (side=1) or the right
     for _ in range(500):
         mid, dx = rng.uniform(-0.025, 0.025), rng.uniform(0.14, 0.21)
@@ -36,22 +36,33 @@ def scene(rng: np.random.Generator, cfg, variant: str | None = None) -> Layout:
         bx, by = mid + side * dx / 2, rng.uniform(-0.06, 0.08)
         byaw = rng.uniform(-0.5, 0.5)
         occ = Occupancy()
-        occ.add(("rect", bx, by, BOX_HALF[0], BOX_HALF[1], byaw))
+        occ.add(("rect", bx, by, box_half[0], box_half[1], byaw))
         # the open fingers reach ~58 mm from the cup axis: keep 75 mm to the box
         if occ.free(("circle", cx, cy, 0.0), margin=0.075):
-            break
-    else:  # pragma: no cover - the ranges above always admit layouts
-        raise RuntimeError("stack: no collision-free layout found")
+            return cx, cy, bx, by, byaw
+    raise RuntimeError("no collision-free cup-and-box layout found")  # pragma: no cover
+
+
+def cup_and_box_keepout(cx: float, cy: float, box: SceneObject) -> list[tuple]:
+    """What clutter must keep clear of: the cup, the box, the way between and their sight lines."""
+    bx, by, _ = box.pos
+    hx, hy, _ = box.shape["half_extents"]
+    return [("circle", cx, cy, 0.10), ("rect", bx, by, hx + 0.05, hy + 0.05, box.yaw),
+            ("rect", (cx + bx) / 2, (cy + by) / 2, abs(bx - cx) / 2, 0.06, 0.0),
+            sight_keepout(cx, cy, 0.08), sight_keepout(bx, by, 0.11)]
+
+
+def scene(rng: np.random.Generator, cfg, variant: str | None = None) -> Layout:
+    if variant is not None:
+        raise ValueError(f"stack has no scene variants, got {variant!r}")
+    cx, cy, bx, by, byaw = cup_beside_box(rng, BOX_HALF)
     cup = SceneObject("red cup", "cup", 1, "manipulated",
                       {"type": "cylinder", "radius": CUP_RADIUS, "half_height": CUP_HALF_HEIGHT},
                       CUP_MASS_EMPTY, (cx, cy, CUP_HALF_HEIGHT), rng.uniform(-math.pi, math.pi))
     box = SceneObject("brown box", "box", 2, "context",
                       {"type": "box", "half_extents": list(BOX_HALF)}, BOX_MASS, (bx, by, BOX_HALF[2]), byaw)
-    keepout = [("circle", cx, cy, 0.10), ("rect", bx, by, BOX_HALF[0] + 0.05, BOX_HALF[1] + 0.05, byaw),
-               ("rect", (cx + bx) / 2, (cy + by) / 2, abs(bx - cx) / 2, 0.06, 0.0),
-               sight_keepout(cx, cy, 0.08), sight_keepout(bx, by, 0.11)]
     xml = cup_xml(cup, CUP_INERTIA_SCALE) + box_xml(box, "mat_box", tape=True)
-    return Layout([cup, box], "brown box", keepout, xml)
+    return Layout([cup, box], "brown box", cup_and_box_keepout(cx, cy, box), xml)
 
 
 demonstrator = PickCarryPlace

@@ -168,3 +168,23 @@ def test_a_step_that_waits_for_a_late_chunk_lets_the_worker_run():
         assert targets[-1].grip_force_n == 700 + 1
     finally:
         planner.close()
+
+
+def test_planned_speed_is_measured_at_every_step_of_short_chunks():
+    """4-action chunks leave no plan ahead on each chunk's last step: the speed then comes from
+    the step just taken, so the hold rule's rest count is not reset there (deploy/release.py)."""
+    o2g = ObjectToGripper(np.eye(4))
+    o2g.record_grasp(np.eye(4), np.eye(4))
+    planner = ChunkPlanner(IndexedChunks(4), o2g, HorizonParams(replan_lead_steps=1), rate_hz=10.0, data_fps=20.0)
+    speeds, empty = [], 0
+    try:
+        for step in range(12):
+            planner.step = step
+            planner.push({"obs": np.array([step], np.float32)}, np.eye(4))
+            target = planner.next_target()
+            empty += not planner.plan
+            speeds.append(planner.planned_speed(target))
+    finally:
+        planner.close()
+    assert empty >= 2  # the case this is about did occur
+    assert speeds == [0.0] * 12  # the chunks hold still: at rest at every step, never unknown

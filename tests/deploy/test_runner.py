@@ -336,6 +336,59 @@ def test_the_task_grasp_spec_places_and_turns_the_grasp(world):
     assert abs(yaw - 30.0) < 2.0, yaw
 
 
+@pytest.mark.parametrize("floor, closed", [(0.0, 6.0), (8.0, 8.0)])
+def test_the_grasp_closes_with_the_policys_force_above_the_tasks_floor(world, floor, closed):
+    """The grasp closes with the policy's predicted force (6 N here) where the task's
+    close_min_n is lower (a fragile cup's 0), and with the floor where it is higher."""
+    from pipeline.tasks import GraspSpec, TaskSpec
+
+    runner = _runner(world, ScriptedPolicy(), set(), spec=TaskSpec(grasp=GraspSpec(close_min_n=floor)))
+    runner.approach_and_grasp()
+    runner.planner.close()
+    assert f"grasp closed at {closed:.1f} N" in runner.result.events, runner.result.events
+    with pytest.raises(ValueError, match="close_min_n"):
+        GraspSpec(close_min_n=-1.0)
+
+
+class PressingPolicy(ScriptedPolicy):
+    """Presses the held cup 1 cm a step into the table for two chunks, then lets go."""
+
+    def predict(self, window, seed=0):
+        k, self.calls = self.calls, self.calls + 1
+        a = np.zeros((4, 10), np.float32)
+        a[:, 3:9] = [1, 0, 0, 0, 1, 0]
+        a[:, 9] = 6.0 if k < 3 else 0.0
+        if 1 <= k <= 2:
+            a[:, 2] = -0.01
+        return a
+
+
+@pytest.mark.parametrize("margin", [0.0, None])
+def test_the_held_floor_keeps_a_pressed_object_where_it_stood(world, margin):
+    """With the floor (the default) no target puts the held cup's origin below where it stood
+    at the grasp; without it (null) the policy's targets go into the table."""
+    from dataclasses import replace
+
+    from deploy.config import DeployParams
+
+    p = DeployParams()
+    p = replace(p, safety=replace(p.safety, held_floor_margin_m=margin))
+    runner = _runner(world, PressingPolicy(), set(), params=p)
+    targets = []
+    move_to = runner.robot.move_to
+    runner.robot.move_to = lambda T: (targets.append(np.array(T)), move_to(T))[1]
+    runner.run(max_s=4.0)
+    pivot = np.linalg.inv(runner.o2g.T_object_gripper)[:3, 3]
+    stood = runner.to_base(runner._T_world_object0)[2, 3]
+    held = targets[-len(runner.result.step_ms):]  # the control steps' targets, after the grasp
+    lowest = min(float((T[:3, :3] @ pivot + T[:3, 3])[2]) for T in held)
+    raised = [e for e in runner.safety.events if "raised" in e.detail]
+    if margin is None:
+        assert lowest < stood - 0.01 and not raised
+    else:
+        assert lowest >= stood - 1e-6 and raised
+
+
 def test_plan_grasp_follows_the_spec_on_a_perceived_cylinder():
     from deploy.grasp import interpolate_pose, plan_grasp
     from pipeline.tasks import GraspSpec

@@ -1,5 +1,5 @@
 """Every safety behaviour on its own: workspace (clamp / stop), step limits (clamp / gross stop),
-force ceiling, object lost for K frames, stale observations."""
+the held floor, force ceiling, object lost for K frames, stale observations."""
 
 from __future__ import annotations
 
@@ -102,6 +102,24 @@ def test_a_clamped_step_with_a_held_object_keeps_the_object_on_its_path():
     np.testing.assert_allclose(monitor().limit_target(START, small, pivot_tcp=pivot), small, atol=1e-12)
     with pytest.raises(SafetyStop):
         m.limit_target(START, moved(rot_deg=70.0, axis=(1, 0, 0)), pivot_tcp=pivot)
+
+
+def test_a_held_object_is_kept_above_where_it_stood():
+    """The floor raises a target that would put the held object's origin below it, by just
+    that much, and says so; a target above it passes unchanged."""
+    m = monitor()
+    pivot = np.array([0.0, 0.0, -0.08])  # the object's origin 8 cm below the TCP
+    low = moved(dz=-0.05, rot_deg=20.0, axis=(1, 0, 0))
+    floor = float((START[:3, :3] @ pivot + START[:3, 3])[2])  # where the origin is now
+    raised = m.keep_above(low, pivot, floor)
+    assert float((raised[:3, :3] @ pivot + raised[:3, 3])[2]) == pytest.approx(floor)
+    np.testing.assert_allclose(raised[:3, :3], low[:3, :3])  # only lifted, never turned
+    np.testing.assert_allclose(raised[:2, 3], low[:2, 3])
+    assert len(m.events) == 1 and "raised" in m.events[0].detail
+    high = moved(dz=0.01)
+    assert m.keep_above(high, pivot, floor) is high and len(m.events) == 1
+    with pytest.raises(ValueError, match="held_floor_margin_m"):
+        SafetyParams(held_floor_margin_m=-0.01)
 
 
 def test_gross_rotation_step_stops():
