@@ -41,7 +41,9 @@ def simulation_key(task: str) -> str:
 
     spec = asdict(task_spec(task))
     spec.pop("episodes")
-    for robot_side in ("params", "heading_period_deg"):  # perception's and the labels', not the simulation's
+    # perception's, the labels' and the robot's, not the simulation's: the scene, the demonstrator
+    # and what the cameras and pads record come from the world, the seed and the two sections
+    for robot_side in ("params", "heading_period_deg", "rotation", "grasp", "release"):
         spec.pop(robot_side)
     return store.hash_params({"code": code_fingerprint("simulate"), "task": task, "spec": spec,
                               "simulate": asdict(load_section("simulate")),
