@@ -73,3 +73,48 @@ def test_a_hard_squeeze_is_caught_as_a_crush(monkeypatch):
     assert r["outcome"] == "process_failure"
     assert r["reason"].startswith("crushed")
     assert r["grip"]["peak_n"] > 6.0 and r["grip"]["crushed"]
+
+
+class LiftAndLetGo:
+    """Stands in for a frozen export: squeeze at ``force_n``, lift the cup 1 cm a step through
+    two chunks, lower it, then let go (force 0)."""
+
+    def __init__(self, force_n: float) -> None:
+        from ocra_policy.config import PolicyConfig
+
+        self.config = PolicyConfig(tactile="none", n_obs_steps=2, horizon=8, n_action_steps=4)
+        self.force_n, self.calls = force_n, 0
+
+    def predict(self, window, seed=0):
+        k, self.calls = self.calls, self.calls + 1
+        a = np.zeros((4, 10), np.float32)
+        a[:, 3:9] = [1, 0, 0, 0, 1, 0]
+        a[:, 9] = self.force_n if k <= 3 else 0.0
+        if 1 <= k <= 3:
+            a[:, 2] = 0.01 if k < 3 else -0.015
+        return a
+
+    def actions_to_poses(self, T_now, actions):
+        from pipeline.actions import actions_to_poses
+
+        return actions_to_poses(T_now, actions, "relative")
+
+
+@pytest.mark.parametrize("force_n, crushed", [(2.5, False), (7.0, True)])
+def test_a_closed_loop_trial_is_judged_by_its_grip(force_n, crushed):
+    """Through stages.evaluate.run_trial with the params entry: the grasp closes at the policy's
+    own force (close_min_n 0), the robot's world watches every physics step, and the trial
+    keeps the judge's grip figure: a gentle squeeze is no crush, a hard one is."""
+    from deploy.config import DeployParams
+    from deploy.evaluation_params import EvaluateParams
+    from pipeline.tasks import task_spec
+    from stages.evaluate import run_trial
+
+    t = run_trial("fragile_cup", LiftAndLetGo(force_n), 103_000, EvaluateParams(trials=1, max_trial_s=8.0,
+                  video=False), DeployParams(), spec=task_spec("fragile_cup"))
+    assert f"grasp closed at {force_n:.1f} N" in t["events"], t["events"]
+    assert t["grip"]["crushed"] is crushed, t["grip"]
+    if crushed:
+        assert t["outcome"] == "process_failure" and t["reason"].startswith("crushed"), t["reason"]
+    else:
+        assert 1.0 < t["grip"]["peak_n"] < fragile_cup.CRUSH_N and not t["reason"].startswith("crushed")
