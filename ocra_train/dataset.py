@@ -39,6 +39,7 @@ from pipeline.registration.metrics import read_truth_object_poses
 from pipeline.registration.smooth import clean_trajectory
 from pipeline.registration.track import manipulated_points
 from pipeline.formats import Episode, read_rig
+from pipeline.geometry.se3 import rotation_distance_deg
 from pipeline.progress import progress_bar
 from pipeline.tasks import ROTATION_MODES
 from pipeline.video import read_video
@@ -216,8 +217,7 @@ def label_rotation_error_deg(poses: np.ndarray, truth_poses: np.ndarray) -> floa
     (R_t R_0^T; both frames' axes differ, their turns compare)."""
     est = poses[:, :3, :3] @ poses[0, :3, :3].T
     true = truth_poses[:, :3, :3] @ truth_poses[0, :3, :3].T
-    cos = (np.trace(np.swapaxes(est, 1, 2) @ true, axis1=1, axis2=2) - 1.0) / 2.0
-    return float(np.degrees(np.median(np.arccos(np.clip(cos, -1.0, 1.0)))))
+    return float(np.median(rotation_distance_deg(est, true)))
 
 
 def _label_errors(pos_mm: list[float], rot_deg: list[float]) -> dict:
