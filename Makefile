@@ -16,8 +16,8 @@ export PYTHONHASHSEED := 0
 .PHONY: demo paper test sysdeps install bench clean-data help lock check-lerobot
 
 help:
-	@echo "make demo   run the default pipeline on simulated demonstrations (installs what is missing)"
-	@echo "make paper  make demo, then the paper's extra analyses and reports/paper.md (paper/dvc.yaml)"
+	@echo "make demo   run the pipeline on the demo tasks' simulated demonstrations (installs what is missing)"
+	@echo "make paper  the pipeline on every task, then the paper's extra analyses and reports/paper.md (paper/dvc.yaml)"
 	@echo "make test   run the test suite (installs what is missing)"
 	@echo "make bench  run every benchmark and write bench/*.json"
 	@echo "make lock   rewrite requirements.lock from the installed environment"
@@ -51,10 +51,13 @@ TEST_WORKERS ?= auto
 test: install
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
+# the quick tour: the stages of params.yaml demo.tasks (Stack and Weight Sort) and the shared
+# tactile models; `make paper` runs every task
 demo: install
 	@git rev-parse --git-dir >/dev/null 2>&1 || { echo "make demo needs a git checkout (DVC tracks params and metrics with git)"; exit 1; }
 	@start=$$(date +%s); \
-	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/dvc repro || exit 1; \
+	targets=$$($(BIN)/python -m stages.demo_targets) || exit 1; \
+	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/dvc repro $$targets || exit 1; \
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m stages.summary || exit 1; \
 	s=$$(( $$(date +%s) - start )); echo "make demo: $$((s / 60)) min $$((s % 60)) s wall time (dvc repro + summary; stages DVC found cached cost nothing)"
 

@@ -55,6 +55,24 @@ tasks:
     # every cup on val); deploy.force.min_n still holds
     grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10, min_height_m: 0.03, close_min_n: 0.0}
     release: set_down
+  # the paper's depth analysis (Table VI): Stack's demonstrations and trials (the same world and
+  # seeds), perceived through cam0 alone with its depth sensor, trained and tested that way
+  stack_single_view:
+    source: sim
+    world: stack
+    episodes: 12
+    seed: 0
+    prompts: {manipulated: red cup, context: [brown box]}
+    rotation: none
+    grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10, min_height_m: 0.03}
+    release: set_down
+    cameras: [cam0]
+    params: {depth.backend: sensor}
+
+# `make demo`, the quick tour, runs these tasks' stages and the shared ones they need
+# (stages/demo_targets.py); `make paper` runs every task above
+demo:
+  tasks: [stack, weight_sort]
 
 # Where each stage's per-episode work runs (docs/scale.md): local (a process pool, one worker per
 # core) or ray (one Ray task per episode; ray.address: auto for a running cluster, unset to
@@ -326,7 +344,7 @@ train:
   # Stack: mirrored windows for every variant alike (clouds, images with the cameras swapped, pads
   # swapped; ocra_train/augment.py; 10 of its 12 demos carry the cup leftwards).
   # Not Weight Sort: its trays sit on fixed sides
-  mirror_x: {default: 0.0, stack: 0.5}
+  mirror_x: {default: 0.0, stack: 0.5, stack_single_view: 0.5}
   log_every: 25
   val_every: 250
   eval_stride: 2
@@ -339,6 +357,7 @@ train:
     weight_sort: [ours, ours_wo_tactile]
     sweep: [ours, dp_rgb, dp_wo_oc]
     fragile_cup: [ours, ours_wo_tactile]
+    stack_single_view: [ours]
 export: {use_ema: true}
 # the LeRobot v3.0 export of each task's dataset (docs/lerobot.md)
 export_lerobot: {robot_type: ocra_object_centric, scene_cloud: false}

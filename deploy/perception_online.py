@@ -7,6 +7,8 @@
 
 Depth: ``depth.backend: stereo`` (pipeline.depth.stereo.StereoPair, the first two cameras) or
 ``sensor`` (the depth cameras' frames, ``step(..., depths=)``: deploy.interfaces.DepthCamera).
+``cameras`` (the task's ``tasks.<task>.cameras``) picks the views perceived, as the batch clouds
+stage does: one is enough with sensor depth.
 Masks: the classical segmenter's colour candidates and its tracker (pipeline.masks.classical:
 ObjectTracker, the very loop the batch masks stage runs) fed one frame at a time. Clouds: pipeline.clouds.frame_clouds. Tactile: DIS flow
 from the pad's first (unloaded) frame, pooled to the force model's cells, the force model.
@@ -80,9 +82,11 @@ class OnlinePerception:
     """Stereo depth + classical masks with tracking + clouds for one set of camera frames."""
 
     def __init__(self, rig: Rig, prompts: Prompts, depth_params=None, mask_params=None, cloud_params=None,
-                 params_path=None, scene_cloud: bool = True, task_params: dict | None = None) -> None:
+                 params_path=None, scene_cloud: bool = True, task_params: dict | None = None,
+                 cameras=()) -> None:
         """``task_params``: the task's perception overrides (tasks.<task>.params, dotted keys), so
-        the loop perceives as the task's stages did; a section handed in is taken as it is."""
+        the loop perceives as the task's stages did; a section handed in is taken as it is.
+        ``cameras``: the rig cameras perceived (empty: the first two, or every one with sensor depth)."""
         from dataclasses import replace
 
         from pipeline.config import load_section
@@ -100,36 +104,45 @@ class OnlinePerception:
         # subset first
         self.scene_cloud = bool(scene_cloud)
         self._frame_p = self.cloud_p if scene_cloud else replace(self.cloud_p, scene_stride=1 << 16, scene_rgb=False)
-        self.rig, self.cams = rig, rig.camera_names
         if self.depth_p.backend not in ONLINE_DEPTH:
             raise ValueError(f"online perception: depth.backend={self.depth_p.backend!r} does not run online; "
                              f"choose one of {', '.join(ONLINE_DEPTH)}")
-        if len(self.cams) < 2:
-            raise ValueError("online perception needs two rig cameras")
-        a, b = self.cams[0], self.cams[1]
         # sensor: the depth cameras' own frames (the caller passes them to step)
         self.needs_depth = self.depth_p.backend == "sensor"
-        self.pair = None if self.needs_depth else StereoPair((a, b), rig.cameras[a], rig.cameras[b], self.depth_p)
+        missing = [c for c in cameras if c not in rig.cameras]
+        if missing:
+            raise ValueError(f"online perception: cameras {missing} are not rig cameras ({', '.join(rig.cameras)})")
+        self.rig = rig
+        self.cams = [c for c in rig.camera_names if not cameras or c in cameras]
+        if not self.needs_depth:
+            if len(self.cams) < 2:
+                raise ValueError(f"online perception: stereo depth needs two cameras, got {self.cams}; "
+                                 "use depth.backend: sensor for one")
+            self.cams = self.cams[:2]
+        if not self.cams:
+            raise ValueError("online perception needs a rig camera")
+        self.pair = None if self.needs_depth else StereoPair(tuple(self.cams), *(rig.cameras[c] for c in self.cams),
+                                                             self.depth_p)
         cp = self.mask_p.classical
         self.words = [colour_words(n, cp.colours) for n in label_names(prompts)[1:]]
         if any(not w for w in self.words):
             raise ValueError(f"online classical masks need a colour word in every prompt, got {prompts}")
-        self.tracks = {c: [_OnlineTrack(cp) for _ in self.words] for c in self.cams[:2]}
+        self.tracks = {c: [_OnlineTrack(cp) for _ in self.words] for c in self.cams}
         self.times = PartTimes()
 
     def step(self, rgbs: dict[str, np.ndarray], seed: int = 0,
              depths: dict[str, np.ndarray] | None = None) -> PerceivedFrame:
         """One set of camera frames; ``depths`` (metres, 0 = none) when ``needs_depth``."""
-        a, b = self.cams[0], self.cams[1]
         if self.needs_depth:
-            missing = [c for c in (a, b) if depths is None or c not in depths]
+            missing = [c for c in self.cams if depths is None or c not in depths]
             if missing:
                 raise ValueError(f"online perception: depth.backend=sensor, but no depth frame for {', '.join(missing)}")
             with self.times.part("depth"):
-                depth = clip_depth_range(np.stack([depths[a], depths[b]]).astype(np.float32)[:, None],
+                depth = clip_depth_range(np.stack([depths[c] for c in self.cams]).astype(np.float32)[:, None],
                                          self.depth_p)[:, 0]
                 conf = (depth > 0).astype(np.float32)  # as the batch sensor backend: a return is certain
         else:
+            a, b = self.cams
             with self.times.part("stereo"):
                 (za, ca), (zb, cb) = self.pair.depth(rgbs[a], rgbs[b])
                 depth = clip_depth_range(np.stack([za, zb])[:, None], self.depth_p)[:, 0]
@@ -137,12 +150,12 @@ class OnlinePerception:
         cp = self.mask_p.classical
         labels = np.zeros(depth.shape, np.uint8)
         with self.times.part("masks"):
-            for c, cam in enumerate((a, b)):
+            for c, cam in enumerate(self.cams):
                 hsv = hsv_video(rgbs[cam][None], cp.blur_px)
                 cands = colour_candidates(hsv, self.words, cp)
                 for k in reversed(range(len(cands))):  # the manipulated object wins ties
                     labels[c][self.tracks[cam][k].step(cands[k][0])] = k + 1
-        cams = [self.rig.cameras[a], self.rig.cameras[b]]
+        cams = [self.rig.cameras[c] for c in self.cams]
         with self.times.part("clouds"):
             fc = frame_clouds(list(depth), cams, self._frame_p, labels=list(labels), confidences=list(conf),
                               seed=seed)

@@ -102,7 +102,7 @@ class Runner:
                              "(OnlinePerception(rig, prompts, depth_params=...)), not to the Runner as well")
         self.perception = perception or OnlinePerception(rig, prompts, depth_params=depth_params,
                                                          scene_cloud=SCENE_CLOUD in self.cfg.input_keys,
-                                                         task_params=self.spec.params)
+                                                         task_params=self.spec.params, cameras=self.spec.cameras)
         self.reads_depth = bool(getattr(self.perception, "needs_depth", False))
         if self.reads_depth:  # refused before the robot moves, not at the first observation
             for name, cam in cameras.items():

@@ -77,7 +77,8 @@ tables:
       - {task: stack, row: default_depth, variant: ours, title: "Ours, default depth",
          metrics: metrics/evaluate/stack.json, paper: null}
       - {task: stack, row: sensor_depth, variant: ours, title: "Ours, single-view sensor depth",
-         metrics: metrics/paper/depth_stack_sensor_single_view.json, depth_backend: sensor (single view), paper: 0.60}
+         metrics: metrics/evaluate/stack_single_view.json, depth_backend: "sensor, cam0 alone (tasks.stack_single_view)",
+         paper: 0.60}
       - {task: texture_sort, row: default_depth, variant: ours, title: "Ours, default depth",
          metrics: metrics/evaluate/texture_sort.json, paper: 0.90}
       - {task: texture_sort, row: sensor_depth, variant: ours, title: "Ours, bi-view sensor depth",

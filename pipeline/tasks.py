@@ -20,11 +20,18 @@ module in sim/tasks/ named by `world` (default: the task's own name).
         grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10}
         release: set_down                  # set_down | policy_force | hold
         params: {clouds.mask_erode_px: 0}  # this task's perception params, dotted keys (optional)
+        cameras: [cam0]                    # the rig cameras its perception reads (optional; default all)
 
 `params` sets perception params for one task only (``PERCEPTION_SECTIONS``), as `dvc exp run -S`
 names them: what a thin tool's clouds need, say, without re-running every other task's chain
 (a key in the shared section re-hashes every task's episodes). The stages and the runner's online
 perception read a section through ``task_section``.
+
+`cameras` names the rig cameras the task's object clouds (and the runner's online perception)
+are built from, in the rig's order; empty, every camera. The episodes still hold every camera:
+masks and depth run on all of them, so one recording serves a two-view and a one-view task (the
+paper's single-view depth analysis is Stack's demonstrations seen through cam0 alone). Stereo
+depth needs two cameras; sensor depth works with one.
 """
 
 from __future__ import annotations
@@ -33,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pipeline.config import ParamsError, load_section, register_section_type
+from pipeline.config import ParamsError, load_section, register_section_type, section
 from pipeline.formats import Prompts
 
 DATA_ROOT = Path("data")
@@ -114,8 +121,14 @@ class TaskSpec:
     # rotation: yaw: the turn about z under which the object looks the same (a two-faced broom
     # head: 180); its registered heading is unwrapped modulo it
     heading_period_deg: float = 360.0
+    cameras: tuple[str, ...] = ()  # the rig cameras perception reads (empty: all)
 
     def __post_init__(self) -> None:
+        for name in self.cameras:
+            if not str(name).isidentifier():
+                raise ValueError(f"cameras: {name!r} is not a camera name (a plain identifier, e.g. cam0)")
+        if len(set(self.cameras)) != len(self.cameras):
+            raise ValueError(f"cameras: {list(self.cameras)} names a camera twice")
         if not 0 < self.heading_period_deg <= 360:
             raise ValueError(f"heading_period_deg must be in (0, 360], got {self.heading_period_deg}")
         for key in self.params:
@@ -136,6 +149,15 @@ class TaskSpec:
     def world_name(self, task: str) -> str:
         return self.world or task
 
+    def perceived_cameras(self, rig_cameras) -> list[str]:
+        """The rig cameras this task's perception reads, in the rig's order (``cameras``; empty:
+        all). Raises naming a camera the rig lacks."""
+        rig_cameras = list(rig_cameras)
+        missing = [c for c in self.cameras if c not in rig_cameras]
+        if missing:
+            raise ValueError(f"cameras: {missing} not in the rig (its cameras: {', '.join(rig_cameras)})")
+        return [c for c in rig_cameras if not self.cameras or c in self.cameras]
+
     def overrides(self, section: str) -> dict[str, Any]:
         """This task's dotted overrides of one params section (empty: the shared section)."""
         return section_overrides(self.params, section)
@@ -154,6 +176,29 @@ def load_tasks(path=None) -> dict[str, TaskSpec]:
     if not tasks:
         raise ParamsError("params.yaml: section 'tasks' lists no task (add e.g. 'stack: {source: sim}')")
     return tasks
+
+
+@section("demo")
+@dataclass(frozen=True)
+class DemoParams:
+    """`make demo`, the quick tour: the tasks it runs (stages.demo_targets); `make paper` runs
+    every task in `tasks`."""
+
+    tasks: tuple[str, ...] = ("stack", "weight_sort")
+
+    def __post_init__(self) -> None:
+        if not self.tasks:
+            raise ValueError("demo.tasks lists no task (e.g. [stack])")
+
+
+def demo_tasks(path=None) -> list[str]:
+    """params.yaml demo.tasks, each checked against `tasks`."""
+    tasks, names = load_tasks(path), list(load_section("demo", path).tasks)
+    unknown = [t for t in names if t not in tasks]
+    if unknown:
+        raise ParamsError(f"params.yaml: demo.tasks names {unknown}, which tasks does not define; "
+                          f"defined: {', '.join(tasks)}")
+    return names
 
 
 def task_spec(task: str, path=None) -> TaskSpec:

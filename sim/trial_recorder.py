@@ -73,6 +73,7 @@ class TrialRecorder:
         lg.max_lift_m = max(lg.max_lift_m, lift)
         lg.max_tilt_deg = max(lg.max_tilt_deg, math.degrees(math.acos(np.clip(poses[0][2, 2], -1, 1))))
         f6 = np.zeros(6)
+        per_pad = dict.fromkeys(self.pad_geoms, 0.0)  # grip_n's sums, in the same pass
         pads_on = set()
         for i in range(data.ncon):
             c = data.contact[i]
@@ -85,13 +86,15 @@ class TrialRecorder:
             if pad is not None:
                 if self.geom_obj.get(other, -1) == 0:
                     pads_on.add(pad)
+                    mujoco.mj_contactForce(self.model, data, i, f6)
+                    per_pad[pad] += float(abs(f6[0]))
                 continue
             if self.geom_obj.get(other, -1) in self.movable:
                 continue  # the task pushes this one
             mujoco.mj_contactForce(self.model, data, i, f6)
             lg.collision_n = max(lg.collision_n, float(abs(f6[0])))
         if pads_on:
-            self.watch_grip(data)
+            lg.peak_grip_n = max(lg.peak_grip_n, max(per_pad.values()))
         if len(pads_on) == len(self.pad_geoms) and lift > LIFTED_M:
             lg.carried = True
         if not pads_on and lift > LIFTED_M:  # the object is up in the air with no pad on it

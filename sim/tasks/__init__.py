@@ -122,8 +122,8 @@ def load_world(name: str) -> World:
         raise ValueError(f"task world {name!r}: MOVABLE_CONTEXT names {unknown}, which are not context "
                          f"prompts ({list(prompts.context)})")
     crush = getattr(module, "CRUSH_N", None)
-    if crush is not None and not float(crush) > 0:
-        raise ValueError(f"task world {name!r}: CRUSH_N must be a positive force in N, got {crush}")
+    if crush is not None and not (isinstance(crush, (int, float)) and not isinstance(crush, bool) and crush > 0):
+        raise ValueError(f"task world {name!r}: CRUSH_N must be a positive force in N (a number), got {crush!r}")
     return World(name, module, prompts, duration, movable, str(getattr(module, "ASSETS", "")),
                  None if crush is None else float(crush))
 

@@ -18,7 +18,6 @@ process failure with the peak force in its reason.
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import numpy as np
@@ -26,14 +25,13 @@ import numpy as np
 from pipeline.formats import Prompts
 from sim.judge import Trial, judge_pick_place
 from sim.pick_carry_place import PickCarryPlace, draw_style
-from sim.scenes import CUP_HALF_HEIGHT, CUP_RADIUS, Layout, SceneObject, box_xml, cup_xml
-from sim.tasks.stack import cup_and_box_keepout, cup_beside_box
+from sim.scenes import Layout
+from sim.tasks.stack import cup_and_box_scene
 
 PROMPTS = Prompts("red paper cup", ("pink box",))
 DURATION_S = 4.5
 
-CUP_MASS = 0.020  # a paper cup: 20 g (issue 14: <= 30 g)
-CUP_INERTIA_SCALE = 1.6  # thin walls (sim.scenes.cup_xml)
+CUP_MASS = 0.020  # a paper cup: 20 g (issue 14: <= 30 g), its walls as thin as Stack's
 CRUSH_N = 4.0  # normal force of one pad past which the walls give way
 GRIP_FORCE_N = (1.5, 3.0)  # the demonstrator's gentle squeeze per pad, below CRUSH_N
 BOX_HALF = (0.06, 0.055, 0.02)  # 120 x 110 x 40 mm
@@ -47,15 +45,7 @@ ASSETS = """
 def scene(rng: np.random.Generator, cfg, variant: str | None = None) -> Layout:
     if variant is not None:
         raise ValueError(f"fragile_cup has no scene variants, got {variant!r}")
-    cx, cy, bx, by, byaw = cup_beside_box(rng, BOX_HALF)
-    cup = SceneObject("red paper cup", "cup", 1, "manipulated",
-                      {"type": "cylinder", "radius": CUP_RADIUS, "half_height": CUP_HALF_HEIGHT},
-                      CUP_MASS, (cx, cy, CUP_HALF_HEIGHT), rng.uniform(-math.pi, math.pi))
-    box = SceneObject("pink box", "box", 2, "context",
-                      {"type": "box", "half_extents": list(BOX_HALF)}, BOX_MASS, (bx, by, BOX_HALF[2]), byaw)
-    xml = cup_xml(cup, CUP_INERTIA_SCALE) + box_xml(box, "mat_box_pink")
-    return Layout([cup, box], "pink box", cup_and_box_keepout(cx, cy, box), xml,
-                  extra={"crush_n": CRUSH_N})
+    return cup_and_box_scene(rng, PROMPTS, CUP_MASS, BOX_HALF, BOX_MASS, "mat_box_pink", extra={"crush_n": CRUSH_N})
 
 
 class GentlePickCarryPlace(PickCarryPlace):

@@ -52,17 +52,25 @@ def cup_and_box_keepout(cx: float, cy: float, box: SceneObject) -> list[tuple]:
             sight_keepout(cx, cy, 0.08), sight_keepout(bx, by, 0.11)]
 
 
+def cup_and_box_scene(rng: np.random.Generator, prompts: Prompts, cup_mass: float, box_half, box_mass: float,
+                      box_material: str, tape: bool = False, extra: dict | None = None) -> Layout:
+    """A cup (``prompts.manipulated``) beside a box (its one context prompt), to be carried
+    onto it: Stack's scene, and Fragile Cup's with a lighter cup and a lower box."""
+    box_name = prompts.context[0]
+    cx, cy, bx, by, byaw = cup_beside_box(rng, box_half)
+    cup = SceneObject(prompts.manipulated, "cup", 1, "manipulated",
+                      {"type": "cylinder", "radius": CUP_RADIUS, "half_height": CUP_HALF_HEIGHT},
+                      cup_mass, (cx, cy, CUP_HALF_HEIGHT), rng.uniform(-math.pi, math.pi))
+    box = SceneObject(box_name, "box", 2, "context",
+                      {"type": "box", "half_extents": list(box_half)}, box_mass, (bx, by, box_half[2]), byaw)
+    xml = cup_xml(cup, CUP_INERTIA_SCALE) + box_xml(box, box_material, tape=tape)
+    return Layout([cup, box], box_name, cup_and_box_keepout(cx, cy, box), xml, extra=dict(extra or {}))
+
+
 def scene(rng: np.random.Generator, cfg, variant: str | None = None) -> Layout:
     if variant is not None:
         raise ValueError(f"stack has no scene variants, got {variant!r}")
-    cx, cy, bx, by, byaw = cup_beside_box(rng, BOX_HALF)
-    cup = SceneObject("red cup", "cup", 1, "manipulated",
-                      {"type": "cylinder", "radius": CUP_RADIUS, "half_height": CUP_HALF_HEIGHT},
-                      CUP_MASS_EMPTY, (cx, cy, CUP_HALF_HEIGHT), rng.uniform(-math.pi, math.pi))
-    box = SceneObject("brown box", "box", 2, "context",
-                      {"type": "box", "half_extents": list(BOX_HALF)}, BOX_MASS, (bx, by, BOX_HALF[2]), byaw)
-    xml = cup_xml(cup, CUP_INERTIA_SCALE) + box_xml(box, "mat_box", tape=True)
-    return Layout([cup, box], "brown box", cup_and_box_keepout(cx, cy, box), xml)
+    return cup_and_box_scene(rng, PROMPTS, CUP_MASS_EMPTY, BOX_HALF, BOX_MASS, "mat_box", tape=True)
 
 
 demonstrator = PickCarryPlace

@@ -168,3 +168,35 @@ def test_a_tasks_perception_params_reach_the_online_clouds():
     finally:
         w.close()
     assert n_mine > n_shared, (n_mine, n_shared)
+
+
+def test_one_camera_with_sensor_depth_perceives_the_cup_and_stereo_refuses_it():
+    """cameras=("cam0",) (a task's tasks.<task>.cameras): sensor depth from cam0 alone places
+    the cup, its labels hold one view, and cam1's frames are not needed; stereo needs two."""
+    from dataclasses import replace
+
+    import pytest
+
+    from deploy.config import DeployParams
+    from deploy.interfaces import make_adapter
+    from deploy.perception_online import OnlinePerception
+    from pipeline.depth.config import DepthParams
+    from sim.config import SimConfig
+    from sim.robot_env import RobotWorld
+
+    w = RobotWorld("stack", 100_001, SimConfig(distractors=(2, 2)))
+    try:
+        rig, p = w.rig(), DeployParams()
+        cam0 = make_adapter("camera", "sim", p, world=w, camera="cam0")
+        cup = w.object_poses()[0][:3, 3]
+        sensor_p = replace(DepthParams(), backend="sensor")
+        one = OnlinePerception(rig, w.scene.prompts, depth_params=sensor_p, cameras=("cam0",))
+        frame = one.step({"cam0": cam0.read()[1]}, seed=3, depths={"cam0": cam0.read_depth()[1]})
+        with pytest.raises(ValueError, match="stereo depth needs two cameras"):
+            OnlinePerception(rig, w.scene.prompts, cameras=("cam0",))
+        with pytest.raises(ValueError, match=r"cameras \['cam7'\] are not rig cameras"):
+            OnlinePerception(rig, w.scene.prompts, depth_params=sensor_p, cameras=("cam7",))
+    finally:
+        w.close()
+    assert one.cams == ["cam0"] and frame.labels.shape[0] == 1 and frame.visible
+    assert np.linalg.norm(np.median(frame.manipulated, axis=0)[:2] - cup[:2]) < 0.03

@@ -61,3 +61,39 @@ def test_the_simulation_key_ignores_a_tasks_perception_params(tmp_path, monkeypa
     assert simulation_key("sweep") == before
     monkeypatch.setenv("OCRA_PARAMS", str(_params(tmp_path, seed=7)))
     assert simulation_key("sweep") != before
+
+
+def test_a_tasks_cameras_are_read_in_rig_order_and_checked(tmp_path):
+    from pipeline.tasks import task_spec
+
+    spec = task_spec("sweep", _params(tmp_path, cameras=["cam1"]))
+    assert spec.cameras == ("cam1",) and spec.perceived_cameras(["cam0", "cam1"]) == ["cam1"]
+    assert task_spec("stack", _params(tmp_path)).perceived_cameras(["cam0", "cam1"]) == ["cam0", "cam1"]
+    with pytest.raises(ValueError, match=r"cameras: \['cam3'\] not in the rig \(its cameras: cam0, cam1\)"):
+        task_spec("sweep", _params(tmp_path, cameras=["cam3"])).perceived_cameras(["cam0", "cam1"])
+    with pytest.raises(ParamsError, match="names a camera twice"):
+        task_spec("sweep", _params(tmp_path, cameras=["cam0", "cam0"]))
+    with pytest.raises(ParamsError, match="is not a camera name"):
+        task_spec("sweep", _params(tmp_path, cameras=["cam 0"]))
+
+
+def test_make_demo_runs_the_demo_tasks_and_the_shared_stages_only(tmp_path):
+    """stages.demo_targets: every stage of demo.tasks, the shared tactile models, and no stage
+    of another task (weight_separation reads Weight Sort's forces: out when it is not a demo task)."""
+    from stages.demo_targets import demo_targets
+
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    params["demo"] = {"tasks": ["stack"]}
+    path = tmp_path / "params.yaml"
+    path.write_text(yaml.safe_dump(params, sort_keys=False))
+    targets = demo_targets(ROOT / "dvc.yaml", path)
+    assert "evaluate@stack" in targets and "simulate@stack" in targets and "tactile_pretrain" in targets
+    assert not any(t.endswith(("@weight_sort", "@sweep")) for t in targets)
+    assert "weight_separation" not in targets
+    params["demo"] = {"tasks": ["stack", "weight_sort"]}
+    path.write_text(yaml.safe_dump(params, sort_keys=False))
+    assert {"weight_separation", "evaluate@weight_sort"} <= set(demo_targets(ROOT / "dvc.yaml", path))
+    params["demo"] = {"tasks": ["stack", "pour"]}
+    path.write_text(yaml.safe_dump(params, sort_keys=False))
+    with pytest.raises(ParamsError, match=r"demo.tasks names \['pour'\], which tasks does not define"):
+        demo_targets(ROOT / "dvc.yaml", path)

@@ -35,6 +35,9 @@ def test_world_by_dotted_path_and_broken_worlds(tmp_path, monkeypatch):
     (pkg / "bad_crush.py").write_text(
         "from sim.tasks.stack import DURATION_S, PROMPTS, demonstrator, judge, scene  # noqa: F401\n"
         "CRUSH_N = 0\n")
+    (pkg / "text_crush.py").write_text(
+        "from sim.tasks.stack import DURATION_S, PROMPTS, demonstrator, judge, scene  # noqa: F401\n"
+        "CRUSH_N = 'four'\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     with pytest.raises(ValueError, match="lacks DURATION_S, scene, demonstrator, judge"):
         load_world("reg_worlds.halfway")
@@ -42,6 +45,8 @@ def test_world_by_dotted_path_and_broken_worlds(tmp_path, monkeypatch):
         load_world("reg_worlds.bad_movable")
     with pytest.raises(ValueError, match="CRUSH_N must be a positive force"):
         load_world("reg_worlds.bad_crush")
+    with pytest.raises(ValueError, match="CRUSH_N must be a positive force in N \\(a number\\), got 'four'"):
+        load_world("reg_worlds.text_crush")
     with pytest.raises(ValueError, match="unknown task world 'reg_worlds.nowhere'"):
         load_world("reg_worlds.nowhere")
 

@@ -86,3 +86,40 @@ def test_trajectories_need_the_clouds(stack_task, tmp_path):
 
     with pytest.raises(TrajectoryError, match="run the clouds stage first"):
         trajectories.run(stack_task, tmp_path / "traj", None, workers=1, clouds_dir=tmp_path / "none")
+
+
+def test_a_tasks_cameras_pick_the_views_its_clouds_come_from(stack_task, tmp_path):
+    """tasks.<task>.cameras: clouds from cam0 alone hold only points cam0 sees, and their
+    manifests hash the cameras; with every camera the manifest hashes the section alone, as
+    it did before the option (so no other task's artifacts went stale)."""
+    from pipeline import store
+    from pipeline.clouds import frame_clouds
+    from pipeline.clouds.config import CloudsParams
+    from pipeline.depth.config import DepthParams
+    from pipeline.formats import read_rig
+    from pipeline.masks.config import MaskParams
+    from stages import clouds, depth, masks
+
+    depth.run(stack_task, tmp_path / "depth", DepthParams(backend="truth"), workers=1)
+    masks.run(stack_task, tmp_path / "masks", MaskParams(backend="truth"), workers=1)
+    params = CloudsParams(scene_rgb=False)
+    dirs = {"depth_dir": tmp_path / "depth", "masks_dir": tmp_path / "masks"}
+    both = clouds.run(stack_task, tmp_path / "both", params, workers=1, **dirs)
+    one = clouds.run(stack_task, tmp_path / "one", params, workers=1, cameras=("cam0",), **dirs)
+    a_both, attrs_both = store.read_zarr(tmp_path / "both" / "000000.zarr")
+    a_one, attrs_one = store.read_zarr(tmp_path / "one" / "000000.zarr")
+    assert attrs_both["cameras"] == ["cam0", "cam1"] and attrs_one["cameras"] == ["cam0"]
+    assert store.read_manifest(tmp_path / "both" / "000000.zarr")["params_hash"] == store.hash_params(params)
+    assert store.read_manifest(tmp_path / "one" / "000000.zarr")["params_hash"] != store.hash_params(params)
+    # frame 0's clouds are cam0's depth and masks alone through frame_clouds, and differ from both views'
+    rig = read_rig(stack_task)
+    d, _ = store.read_zarr(tmp_path / "depth" / "000000.zarr", ["depth", "confidence"])
+    m, _ = store.read_zarr(tmp_path / "masks" / "000000.zarr", ["labels"])
+    fc = frame_clouds([d["depth"][0, 0]], [rig.cameras["cam0"]], params, labels=[m["labels"][0, 0]],
+                      confidences=[d["confidence"][0, 0]], seed=params.seed)
+    assert np.array_equal(a_one["object_cloud"][0], fc.object_cloud)
+    assert not np.array_equal(a_both["object_cloud"][0], fc.object_cloud)
+    assert one["completeness_mm"] is not None and both["completeness_mm"] is not None
+    assert a_one["n_manipulated"].mean() <= a_both["n_manipulated"].mean()
+    with pytest.raises(clouds.CloudsError, match=r"names \['cam9'\], which rig.json does not have"):
+        clouds.run(stack_task, tmp_path / "bad", params, workers=1, cameras=("cam9",), **dirs)

@@ -66,8 +66,10 @@ def test_adding_an_episode_simulates_only_that_one(project, capsys):
     assert _inodes(eps / "000000") == first["000000"] and _inodes(eps / "000001") != first["000001"]
     assert not meta.read_text().endswith(" ")
 
-    # the robot's side of the task (its grasp, release rule, rotation labels) is no simulation's
-    _set(project, task__grasp={"approach": "top", "close_min_n": 1.0}, task__release="hold", task__rotation="yaw")
+    # the robot's side of the task (its grasp, release rule, rotation labels) and the cameras its
+    # perception reads are no simulation's
+    _set(project, task__grasp={"approach": "top", "close_min_n": 1.0}, task__release="hold", task__rotation="yaw",
+         task__cameras=["cam0"])
     simulate(task=TASK, workers=1)
     assert "0 episode(s) to simulate, 3 kept" in capsys.readouterr().err
 
