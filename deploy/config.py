@@ -65,8 +65,15 @@ class HorizonParams:
     # the prediction worker's Linux niceness (0-19): the loop preempts it, so it runs on the core
     # time the loop leaves idle (for a thread this cannot keep it off the interpreter lock)
     prediction_nice: int = 19
+    # the trial's first chunk: 0 predicts it at the first control step, which waits for it; k
+    # predicts it in the background from the grasp's settling squeeze, k control steps before
+    # the first (at most the settle, runner.SETTLE_S); the arm holds still meanwhile, so none
+    # of its actions are skipped
+    first_chunk_lead_steps: int = 0
 
     def __post_init__(self) -> None:
+        if self.first_chunk_lead_steps < 0:
+            raise ValueError(f"first_chunk_lead_steps: expected >= 0, got {self.first_chunk_lead_steps}")
         if self.prediction_worker not in ("process", "thread"):
             raise ValueError(f"prediction_worker: expected process or thread, got {self.prediction_worker!r}")
         if self.replan_lead_steps < 1:

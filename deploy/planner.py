@@ -85,7 +85,8 @@ class ChunkPlanner:
             from deploy.prediction_process import prediction_process
 
             self._child = prediction_process(policy, self._nice)
-        self._splice_step = 0  # the control step the pending chunk is spliced in at
+        self._splice_step = 0  # the control step the pending chunk is spliced in at ...
+        self._pending_skip = 0  # ... and its actions skipped there (lead; 0 for a prefetched first chunk)
         self._pose_now: np.ndarray | None = None
         self._step_free = threading.Event()  # clear while a control step runs: the worker waits
         self._step_free.set()
@@ -113,6 +114,14 @@ class ChunkPlanner:
     def clear(self) -> None:
         self.history.clear()
 
+    def prefetch(self) -> None:
+        """Start the first chunk's prediction now, from the current window, for the first
+        control step: spliced in there whole (the arm holds still until then, so none of its
+        actions have passed). Nothing when re-planning is synchronous or a chunk is planned."""
+        if self.lead and self._pending is None and not self.plan:
+            self._start_prediction()
+            self._splice_step, self._pending_skip = self.step, 0
+
     def predict(self) -> tuple[np.ndarray, np.ndarray]:
         """(object poses (k, 4, 4), grip forces (k,)) from the current window, now (blocking)."""
         return self._predict(self._window(), self._pose_now.copy(), self.seed + self.step)
@@ -123,7 +132,7 @@ class ChunkPlanner:
         t0 = time.perf_counter()
         if self._pending is not None and self.step >= self._splice_step:
             chunk, self._pending = self._await(self._pending), None
-            self._splice(chunk, self.lead)
+            self._splice(chunk, self._pending_skip)
         elif not self.plan:
             self._splice(self.predict(), 0)
         self.wait_ms.append((time.perf_counter() - t0) * 1000.0)
@@ -200,7 +209,7 @@ class ChunkPlanner:
                 self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="replan",
                                                 initializer=self._worker_init)
             self._pending = self._pool.submit(self._predict, *args, in_worker=True)
-        self._splice_step = self.step + self.lead
+        self._splice_step, self._pending_skip = self.step + self.lead, self.lead
 
     def _worker_init(self) -> None:
         """The worker's priority (torch's thread count is the process's: the caller sets it)."""

@@ -36,7 +36,6 @@ The runner sees only the adapters (deploy.interfaces) and a clock; it never impo
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -52,7 +51,7 @@ from deploy.planner import ChunkPlanner
 from deploy.policy_files import takes_touch
 from deploy.release import ReleaseRule
 from deploy.safety import SafetyMonitor, SafetyStop, StopReason
-from deploy.trace import TrialTrace
+from deploy.trace import TrialResult
 from pipeline.tasks import TaskSpec
 
 OPEN_M = 0.1
@@ -60,26 +59,7 @@ APPROACH_SPEED = 0.25  # m/s, the pre-grasp approach
 APPROACH_TURN = 1.0  # rad/s, the pre-grasp approach's turn (a yawed grasp)
 RETREAT_M = 0.08  # up after letting go
 CONTACT_N = 0.3  # the closing grip touches the object: a pad's normal force above this
-
-
-@dataclass
-class TrialResult:
-    completed: bool = False
-    released: bool = False  # the gripper opened on the object (the release rule let go)
-    stop_reason: str | None = None
-    stop_detail: str = ""
-    steps: int = 0
-    step_ms: list[float] = field(default_factory=list)  # observe -> command; sensor reads and the release excluded
-    step_cpu_ms: list[float] = field(default_factory=list)  # the same in this process's CPU time
-    sense_ms: list[float] = field(default_factory=list)  # the adapters' reads (rendering in sim)
-    perceive_ms: list[float] = field(default_factory=list)
-    policy_ms: list[float] = field(default_factory=list)  # per prediction
-    prediction_wait_ms: list[float] = field(default_factory=list)  # per step: waited for a chunk
-    perceive_parts_ms: dict[str, list[float]] = field(default_factory=dict)  # stereo, masks, ... per step
-    frames: list[np.ndarray] = field(default_factory=list)  # (H, C*W, 3) per step, for the video
-    events: list[str] = field(default_factory=list)
-    grip_feedback: str = "tactile"  # tactile | gripper_force
-    trace: TrialTrace = field(default_factory=TrialTrace)  # per control step, for `ocra show trial`
+SETTLE_S = 0.2  # after the touch, the squeeze settles this long before the first control step
 
 
 class Runner:
@@ -238,15 +218,20 @@ class Runner:
         _, forces = self.planner.predict()
         f0 = float(np.clip(max(float(np.max(forces)), self.spec.grasp.close_min_n), self.p.force.min_n,
                            self.p.force.max_n))
-        obs = self.close_on_object(f0, max_wait_s)
+        # the first chunk may be predicted from the settle's observation `lead_s` before it ends
+        lead_s = min(self.p.horizon.first_chunk_lead_steps * self.p.dt, SETTLE_S)
+        obs = self.close_on_object(f0, max_wait_s, SETTLE_S - lead_s)
         self.o2g.record_grasp(self._T_world_object0, obs["robot"].T_base_tcp)
         self.grip.reset()
         self.release_rule.start(f0)
         self.planner.clear()
         self.push(obs)
+        if lead_s > 0:
+            self.planner.prefetch()
+            self.clock.wait(lead_s)
         self.note(f"grasp closed at {f0:.1f} N")
 
-    def close_on_object(self, force_n: float, max_wait_s: float) -> dict[str, Any]:
+    def close_on_object(self, force_n: float, max_wait_s: float, settle_s: float = SETTLE_S) -> dict[str, Any]:
         """Close under ``force_n`` until the fingers touch (the gripper's flag or the pads), settle."""
         self.gripper.set_force(force_n)
         t_end = self.clock.now() + max_wait_s
@@ -256,7 +241,7 @@ class Runner:
             normal, _ = self.pad_forces(obs)
             if obs["gripper"].object_detected or float(np.min(normal)) > CONTACT_N:
                 break
-        self.clock.wait(0.2)  # let the squeeze settle
+        self.clock.wait(settle_s)  # let the squeeze settle
         return self.observe()
 
     def stream_to(self, T_base_goal: np.ndarray, speed: float = APPROACH_SPEED) -> None:

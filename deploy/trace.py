@@ -1,4 +1,4 @@
-"""A closed-loop trial's per-step trace, for the Rerun view (`ocra show trial`).
+"""A closed-loop trial's per-step trace, for the Rerun view (`ocra show trial`), and its result (TrialResult).
 
 What the runner knows at each control step and a trial's video and trials.json do not keep:
 
@@ -105,3 +105,25 @@ class TrialTrace:
                                                      colors=[255, 200, 0]), static=True)
         return ["world/object", "world/object_path", "world/predicted_chunk", "grip/target_n", "grip/command_n",
                 "grip/measured_normal_n"]
+
+
+@dataclass
+class TrialResult:
+    """What deploy.runner.Runner.run returns: how the trial ended and its per-step timings."""
+
+    completed: bool = False
+    released: bool = False  # the gripper opened on the object (the release rule let go)
+    stop_reason: str | None = None
+    stop_detail: str = ""
+    steps: int = 0
+    step_ms: list[float] = field(default_factory=list)  # observe -> command; sensor reads and the release excluded
+    step_cpu_ms: list[float] = field(default_factory=list)  # the same in this process's CPU time
+    sense_ms: list[float] = field(default_factory=list)  # the adapters' reads (rendering in sim)
+    perceive_ms: list[float] = field(default_factory=list)
+    policy_ms: list[float] = field(default_factory=list)  # per prediction
+    prediction_wait_ms: list[float] = field(default_factory=list)  # per step: waited for a chunk
+    perceive_parts_ms: dict[str, list[float]] = field(default_factory=dict)  # stereo, masks, ... per step
+    frames: list[np.ndarray] = field(default_factory=list)  # (H, C*W, 3) per step, for the video
+    events: list[str] = field(default_factory=list)
+    grip_feedback: str = "tactile"  # tactile | gripper_force
+    trace: TrialTrace = field(default_factory=TrialTrace)  # per control step, for `ocra show trial`

@@ -44,14 +44,20 @@ class IndexedChunks:
         return actions_to_poses(T_now, actions, "relative")
 
 
-def run_schedule(policy, steps: int, async_replan: bool = True, **horizon) -> list[tuple[int, int]]:
-    """(observation, action index) of each control step's target, the way the runner drives it."""
+def run_schedule(policy, steps: int, async_replan: bool = True, prefetch_from: float | None = None,
+                 **horizon) -> list[tuple[int, int]]:
+    """(observation, action index) of each control step's target, the way the runner drives it;
+    ``prefetch_from``: an observation pushed before step 0, the first chunk prefetched from it
+    (the runner's grasp settle)."""
     o2g = ObjectToGripper(np.eye(4))
     o2g.record_grasp(np.eye(4), np.eye(4))
     planner = ChunkPlanner(policy, o2g, HorizonParams(**horizon), rate_hz=10.0, data_fps=20.0, seed=7,
                            async_replan=async_replan)
     used = []
     try:
+        if prefetch_from is not None:
+            planner.push({"obs": np.array([prefetch_from], np.float32)}, np.eye(4))
+            planner.prefetch()
         for step in range(steps):
             planner.step = step
             planner.push({"obs": np.array([step], np.float32)}, np.eye(4))
@@ -105,6 +111,20 @@ def test_the_schedule_does_not_depend_on_how_long_a_prediction_takes(lead):
     horizon = {"replan_lead_steps": lead, "max_lead_fraction": 0.5}
     assert run_schedule(fast, 20, **horizon) == run_schedule(slow, 20, **horizon)
     assert fast.seeds == slow.seeds and len(fast.seeds) >= 3
+
+
+def test_a_prefetched_first_chunk_is_used_whole_and_the_schedule_goes_on_as_before():
+    """The first chunk predicted in the background from the grasp's settle (observation -1):
+    step 0 splices all of it, with the seed the synchronous first chunk had; every later chunk
+    comes from the same observation and step as without the prefetch, however slow."""
+    for policy in (IndexedChunks(8), IndexedChunks(8, delays=[0.08, 0.05])):
+        used = run_schedule(policy, 16, prefetch_from=-1.0, replan_lead_steps=1)
+        assert used[:8] == [(-1, i) for i in range(8)]
+        assert used[8:] == run_schedule(IndexedChunks(8), 16, replan_lead_steps=1)[8:]
+        assert policy.seeds[0] == 7 and policy.calls == 3
+    # synchronous re-planning has no background worker: nothing is prefetched
+    sync = IndexedChunks(4)
+    assert run_schedule(sync, 5, async_replan=False, prefetch_from=-1.0)[0] == (0, 0)
 
 
 def test_synchronous_planning_executes_whole_chunks():

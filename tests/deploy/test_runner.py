@@ -350,6 +350,36 @@ def test_the_grasp_closes_with_the_policys_force_above_the_tasks_floor(world, fl
         GraspSpec(close_min_n=-1.0)
 
 
+def test_the_first_chunk_is_predicted_during_the_settle_and_the_first_step_comes_as_before():
+    """deploy.horizon.first_chunk_lead_steps: 1 starts the first chunk's prediction from the
+    settle's observation one control step before the grasp phase ends (0: none in flight); the
+    grasp phase lasts as long either way, so the first control step comes at the same time."""
+    from dataclasses import replace
+
+    from deploy.config import DeployParams
+    from sim.config import SimConfig
+    from sim.robot_env import RobotWorld
+
+    ends = []
+    for lead in (0, 1):  # the same world and seed, without and with the prefetch
+        p = DeployParams()
+        p = replace(p, horizon=replace(p.horizon, first_chunk_lead_steps=lead))
+        w = RobotWorld("stack", 100_002, SimConfig(distractors=(2, 2)))
+        try:
+            policy = ScriptedPolicy()
+            runner = _runner(w, policy, set(), params=p)
+            runner.approach_and_grasp()
+            in_flight = runner.planner._pending is not None
+            first = runner.planner.next_target()
+            runner.planner.close()
+            ends.append(w.now)
+        finally:
+            w.close()
+        assert in_flight == (lead > 0) and first is not None
+        assert policy.calls == 2  # the grasp's force, then the first chunk (prefetched or not)
+    assert ends[0] == pytest.approx(ends[1], abs=1e-9)
+
+
 class PressingPolicy(ScriptedPolicy):
     """Presses the held cup 1 cm a step into the table for two chunks, then lets go."""
 
