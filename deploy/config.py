@@ -68,7 +68,8 @@ class HorizonParams:
     # the trial's first chunk: 0 predicts it at the first control step, which waits for it; k
     # predicts it in the background from the grasp's settling squeeze, k control steps before
     # the first (at most the settle, runner.SETTLE_S); the arm holds still meanwhile, so none
-    # of its actions are skipped
+    # of its actions are skipped. 1 cut the first step's wait (94-138 -> 20-79 ms) but not the
+    # p95/p50 ratio, and won 53 of 60 val trials against 54 (docs/status.md): not the default
     first_chunk_lead_steps: int = 0
 
     def __post_init__(self) -> None:

@@ -90,7 +90,7 @@ class OnlinePerception:
         from dataclasses import replace
 
         from pipeline.config import load_section
-        from pipeline.tasks import section_overrides
+        from pipeline.tasks import perceived_cameras, section_overrides
 
         def section(name: str):
             return load_section(name, params_path, overrides=section_overrides(task_params, name) or None)
@@ -109,11 +109,10 @@ class OnlinePerception:
                              f"choose one of {', '.join(ONLINE_DEPTH)}")
         # sensor: the depth cameras' own frames (the caller passes them to step)
         self.needs_depth = self.depth_p.backend == "sensor"
-        missing = [c for c in cameras if c not in rig.cameras]
-        if missing:
-            raise ValueError(f"online perception: cameras {missing} are not rig cameras ({', '.join(rig.cameras)})")
-        self.rig = rig
-        self.cams = [c for c in rig.camera_names if not cameras or c in cameras]
+        try:
+            self.rig, self.cams = rig, perceived_cameras(rig.camera_names, cameras)
+        except ValueError as e:
+            raise ValueError(f"online perception: {e}") from None
         if not self.needs_depth:
             if len(self.cams) < 2:
                 raise ValueError(f"online perception: stereo depth needs two cameras, got {self.cams}; "

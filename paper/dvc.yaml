@@ -55,6 +55,8 @@ stages:
       - pipeline/paper
       - pipeline/stats.py
       - metrics/evaluate
+      - metrics/depth     # the reference's `evidence` figures
+      - metrics/clouds
       - metrics/paper/view_generalisation.json
       - reports/evaluate
       - reports/paper/view_generalisation

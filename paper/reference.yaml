@@ -9,7 +9,9 @@
 # reasons from `trials` (default: metrics/<folder>/<name>.json -> reports/<folder>/<name>/<variant>/trials.json).
 # `row` names the row inside its table (the claim refers to it); `title` defaults to the
 # variant's title. `depth_backend` is the depth the row's run must use; left out, it is
-# params.yaml depth.backend (the default stands in for the paper's VGGT).
+# params.yaml depth.backend (the default stands in for the paper's VGGT). `evidence` (optional):
+# [{what, metrics, key}], measured figures (a metrics file and a dotted key in it) the report
+# quotes beside the row where it differs from the paper or breaks the claim.
 # A claim: on each task (or the `tasks` listed), row `better` has a higher success rate than
 # each of the rows `worse`.
 schema: ocra.paper_reference/1
@@ -74,11 +76,20 @@ tables:
     claim: {text: "the default depth ahead of sensor depth on both tasks", better: default_depth,
             worse: [sensor_depth]}
     rows:
+      # evidence: the perception figures the report quotes where a row differs
       - {task: stack, row: default_depth, variant: ours, title: "Ours, default depth",
-         metrics: metrics/evaluate/stack.json, paper: null}
+         metrics: metrics/evaluate/stack.json, paper: null,
+         evidence: [{what: "depth error on the cup (mm, median)", metrics: metrics/depth/stack.json, key: object_median_abs_err_mm},
+                    {what: "cup pixels with depth", metrics: metrics/depth/stack.json, key: object_valid_fraction},
+                    {what: "cup cloud chamfer to the true surface (mm)", metrics: metrics/clouds/stack.json, key: chamfer_mm}]}
       - {task: stack, row: sensor_depth, variant: ours, title: "Ours, single-view sensor depth",
          metrics: metrics/evaluate/stack_single_view.json, depth_backend: "sensor, cam0 alone (tasks.stack_single_view)",
-         paper: 0.60}
+         paper: 0.60,
+         evidence: [{what: "depth error on the cup (mm, median)", metrics: metrics/depth/stack_single_view.json,
+                     key: object_median_abs_err_mm},
+                    {what: "cup pixels with depth", metrics: metrics/depth/stack_single_view.json, key: object_valid_fraction},
+                    {what: "cup cloud chamfer to the true surface (mm)", metrics: metrics/clouds/stack_single_view.json,
+                     key: chamfer_mm}]}
       - {task: texture_sort, row: default_depth, variant: ours, title: "Ours, default depth",
          metrics: metrics/evaluate/texture_sort.json, paper: 0.90}
       - {task: texture_sort, row: sensor_depth, variant: ours, title: "Ours, bi-view sensor depth",

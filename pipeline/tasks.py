@@ -149,18 +149,19 @@ class TaskSpec:
     def world_name(self, task: str) -> str:
         return self.world or task
 
-    def perceived_cameras(self, rig_cameras) -> list[str]:
-        """The rig cameras this task's perception reads, in the rig's order (``cameras``; empty:
-        all). Raises naming a camera the rig lacks."""
-        rig_cameras = list(rig_cameras)
-        missing = [c for c in self.cameras if c not in rig_cameras]
-        if missing:
-            raise ValueError(f"cameras: {missing} not in the rig (its cameras: {', '.join(rig_cameras)})")
-        return [c for c in rig_cameras if not self.cameras or c in self.cameras]
-
     def overrides(self, section: str) -> dict[str, Any]:
         """This task's dotted overrides of one params section (empty: the shared section)."""
         return section_overrides(self.params, section)
+
+
+def perceived_cameras(rig_cameras, cameras) -> list[str]:
+    """The rig cameras a task's perception reads, in the rig's order: those in ``cameras`` (a
+    task's ``cameras``; empty: all). Raises ValueError naming a camera the rig lacks."""
+    rig_cameras = list(rig_cameras)
+    missing = [c for c in cameras if c not in rig_cameras]
+    if missing:
+        raise ValueError(f"cameras: {list(missing)} not in the rig (its cameras: {', '.join(rig_cameras)})")
+    return [c for c in rig_cameras if not cameras or c in cameras]
 
 
 def section_overrides(params: dict[str, Any] | None, section: str) -> dict[str, Any]:

@@ -29,7 +29,7 @@ from pipeline.clouds.config import CloudsParams
 from pipeline.clouds.fuse import frame_clouds, voxel_downsample
 from pipeline.config import load_section
 from pipeline.formats import Episode, Rig, read_rig
-from pipeline.tasks import stage_dir, task_spec
+from pipeline.tasks import perceived_cameras, stage_dir, task_spec
 from stages.common import EpisodeJob, aggregate, run_episodes, task_main, with_metrics
 
 STAGE = "clouds"
@@ -49,11 +49,11 @@ class TaskClouds:
 
 def _views(rig: Rig, cameras, where: str) -> list[int]:
     """Indices (rig order) of the cameras the clouds are built from; empty `cameras`: all."""
-    missing = [c for c in cameras if c not in rig.cameras]
-    if missing:
-        raise CloudsError(f"{where}: tasks.<task>.cameras names {missing}, which rig.json does not have "
-                          f"(its cameras: {', '.join(rig.cameras)})")
-    return [i for i, c in enumerate(rig.cameras) if not cameras or c in cameras]
+    try:
+        names = perceived_cameras(rig.cameras, cameras)
+    except ValueError as e:
+        raise CloudsError(f"{where}: tasks.<task>.{e}, in its rig.json") from None
+    return [i for i, c in enumerate(rig.cameras) if c in names]
 
 
 def inputs_for(params: CloudsParams, depth_dir: Path, masks_dir: Path):

@@ -13,6 +13,8 @@ Per row (a "cell": one task and one method):
 - whether the paper's number lies outside our interval (``disagrees``);
 - the failures measured: the failed trials grouped by outcome and by the reason's leading
   category (the text before its first ':', '(' or ',').
+- the row's `evidence`: measured figures it names (a metrics file and a dotted key), quoted
+  where the row differs.
 Per table: whether the paper's ordering (the claim) holds on our point estimates, whether the
 intervals separate, and a "where we differ" paragraph built from those figures only.
 

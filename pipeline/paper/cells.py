@@ -7,7 +7,7 @@ import json
 import os
 import re
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +29,8 @@ def read_inputs(reference: Reference, root: str | os.PathLike = ".") -> tuple[di
     """Every metrics file and trials.json the reference names: path -> content (None: missing)."""
     root = Path(root)
     rows = [r for t in reference.tables for r in t.rows]
-    metrics = {m: read_json(root / m) for m in dict.fromkeys(r.metrics for r in rows)}
+    names = [r.metrics for r in rows] + [e.metrics for r in rows for e in r.evidence]
+    metrics = {m: read_json(root / m) for m in dict.fromkeys(names)}
     trials = {p: read_json(root / p) for p in dict.fromkeys(r.trials for r in rows)}
     return metrics, trials
 
@@ -61,6 +62,7 @@ class Cell:
     split: str | None = None
     failures: tuple[FailureGroup, ...] = ()
     failures_note: str = ""  # why the breakdown is missing or doubtful
+    evidence: tuple[tuple[str, float | None], ...] = ()  # (what, value) of the row's `evidence`; None: missing
 
     @property
     def measured(self) -> bool:
@@ -243,6 +245,19 @@ class PaperReport:
     depth_backend: str
 
 
+def evidence_values(ref: RowRef, metrics: Mapping[str, Any]) -> tuple[tuple[str, float | None], ...]:
+    """The row's `evidence` figures from the metrics files read: (what, value), None where the
+    file or the dotted key is missing or not a number."""
+    out = []
+    for e in ref.evidence:
+        value: Any = metrics.get(e.metrics)
+        for part in e.key.split("."):
+            value = value.get(part) if isinstance(value, dict) else None
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        out.append((e.what, float(value) if number else None))
+    return tuple(out)
+
+
 def build_report(reference: Reference, tasks: Iterable[str], depth_backend: str,
                  metrics: Mapping[str, Any], trials: Mapping[str, Any]) -> PaperReport:
     """Every table's cells and claim. ``metrics`` / ``trials``: path -> content (None: missing),
@@ -250,7 +265,7 @@ def build_report(reference: Reference, tasks: Iterable[str], depth_backend: str,
     tasks = tuple(tasks)
     tables = []
     for t in reference.tables:
-        cells = tuple(build_cell(r, tasks, metrics.get(r.metrics), trials.get(r.trials), depth_backend)
-                      for r in t.rows)
+        cells = tuple(replace(build_cell(r, tasks, metrics.get(r.metrics), trials.get(r.trials), depth_backend),
+                              evidence=evidence_values(r, metrics)) for r in t.rows)
         tables.append(TableReport(t, cells, judge_claim(t.claim, list(cells)) if t.claim else None))
     return PaperReport(tuple(tables), tasks, depth_backend)

@@ -38,6 +38,17 @@ class PaperInputError(ValueError):
 
 
 @dataclass(frozen=True)
+class Evidence:
+    """A measured figure the report quotes beside a row where it differs (`evidence:`): what it
+    is, the metrics file and the dotted key in it, e.g. metrics/depth/stack.json
+    object_median_abs_err_mm."""
+
+    what: str
+    metrics: str
+    key: str
+
+
+@dataclass(frozen=True)
 class RowRef:
     """One cell of a paper table: what it reads and the paper's number for it."""
 
@@ -50,6 +61,7 @@ class RowRef:
     title: str
     paper_trials: int | None = None
     depth_backend: str | None = None  # None: params.yaml depth.backend
+    evidence: tuple[Evidence, ...] = ()  # figures quoted where the row differs (perception, ...)
 
 
 @dataclass(frozen=True)
@@ -149,7 +161,7 @@ def _parse_table(data: Any, where: str, known: set[str] | None, titles: dict[str
 
 def _parse_row(data: Any, where: str, known: set[str] | None, titles: dict[str, str]) -> RowRef:
     r = _mapping(data, where, required=("task", "row", "variant", "metrics", "paper"),
-                 optional=("trials", "title", "paper_trials", "depth_backend"))
+                 optional=("trials", "title", "paper_trials", "depth_backend", "evidence"))
     task, row = _text(r["task"], f"{where}.task"), _text(r["row"], f"{where}.row")
     for name, value in (("task", task), ("row", row)):
         if not re.fullmatch(r"[a-z0-9_]+", value):
@@ -175,7 +187,22 @@ def _parse_row(data: Any, where: str, known: set[str] | None, titles: dict[str, 
     title = _text(r["title"], f"{where}.title") if r.get("title") is not None else titles.get(variant, variant)
     depth = _text(r["depth_backend"], f"{where}.depth_backend") if r.get("depth_backend") is not None else None
     return RowRef(task, row, variant, metrics, trials, None if paper is None else float(paper), title,
-                  paper_trials, depth)
+                  paper_trials, depth, _parse_evidence(r.get("evidence"), f"{where}.evidence"))
+
+
+def _parse_evidence(data: Any, where: str) -> tuple[Evidence, ...]:
+    if data is None:
+        return ()
+    if not isinstance(data, list):
+        raise ReferenceError(f"{where}: expected a list of {{what, metrics, key}}, got {type(data).__name__}")
+    out = []
+    for i, e in enumerate(data):
+        e = _mapping(e, f"{where}[{i}]", required=("what", "metrics", "key"), optional=())
+        metrics = _text(e["metrics"], f"{where}[{i}].metrics")
+        if not metrics.endswith(".json"):
+            raise ReferenceError(f"{where}[{i}].metrics: expected a .json metrics file, got {metrics!r}")
+        out.append(Evidence(_text(e["what"], f"{where}[{i}].what"), metrics, _text(e["key"], f"{where}[{i}].key")))
+    return tuple(out)
 
 
 def _parse_claim(data: Any, where: str, rows: list[RowRef]) -> ClaimRef:

@@ -43,6 +43,14 @@ def _name(cell: Cell) -> str:
     return f"{cell.ref.task} / {cell.ref.title}"
 
 
+def evidence_text(cell) -> str:
+    """The row's quoted figures (its reference `evidence`), e.g. "; measured: depth error on the
+    cup 0.63 mm, ...", or nothing."""
+    if not cell.evidence:
+        return ""
+    return "; measured: " + ", ".join(f"{what} {'missing' if v is None else f'{v:.3g}'}" for what, v in cell.evidence)
+
+
 def where_we_differ(table: TableReport) -> str:
     """The table's differences from the paper, in sentences built from the measured figures."""
     sentences = []
@@ -51,14 +59,16 @@ def where_we_differ(table: TableReport) -> str:
             side = "above" if c.ref.paper > c.success.ci95[1] else "below"
             why = failures_text(c)
             sentences.append(f"{_name(c)}: we measure {rate_text(c.success)} over {c.trials} trials, the paper "
-                             f"reports {pct(c.ref.paper)}, {side} our 95 % interval; our failures: {why}.")
+                             f"reports {pct(c.ref.paper)}, {side} our 95 % interval; our failures: {why}"
+                             f"{evidence_text(c)}.")
     if table.claim:
         for p in table.claim.pairs:
             if p.verdict == FAILS:
                 sentences.append(
                     f"On {p.task}, {p.better.ref.title} ({rate_text(p.better.success)}) is not ahead of "
                     f"{p.worse.ref.title} ({rate_text(p.worse.success)}); {p.better.ref.title}'s failures: "
-                    f"{failures_text(p.better)}; {p.worse.ref.title}'s: {failures_text(p.worse)}.")
+                    f"{failures_text(p.better)}{evidence_text(p.better)}; {p.worse.ref.title}'s: "
+                    f"{failures_text(p.worse)}{evidence_text(p.worse)}.")
             elif p.verdict == HOLDS and not p.separated:
                 sentences.append(
                     f"On {p.task}, {p.better.ref.title} ({rate_text(p.better.success)}) is ahead of "
@@ -160,6 +170,8 @@ def report_metrics(report: PaperReport) -> dict:
                     "variant": c.ref.variant}
             if c.ref.paper_trials is not None:
                 cell["paper_trials"] = c.ref.paper_trials
+            if c.evidence:
+                cell["evidence"] = dict(c.evidence)
             for k in t.ref.columns[1:]:
                 cell[k] = {"ours": c.rates[k].value if m else None, "ci95": _rounded(c.rates[k].ci95) if m else None}
             if m:

@@ -194,7 +194,7 @@ def test_one_camera_with_sensor_depth_perceives_the_cup_and_stereo_refuses_it():
         frame = one.step({"cam0": cam0.read()[1]}, seed=3, depths={"cam0": cam0.read_depth()[1]})
         with pytest.raises(ValueError, match="stereo depth needs two cameras"):
             OnlinePerception(rig, w.scene.prompts, cameras=("cam0",))
-        with pytest.raises(ValueError, match=r"cameras \['cam7'\] are not rig cameras"):
+        with pytest.raises(ValueError, match=r"online perception: cameras: \['cam7'\] not in the rig"):
             OnlinePerception(rig, w.scene.prompts, depth_params=sensor_p, cameras=("cam7",))
     finally:
         w.close()

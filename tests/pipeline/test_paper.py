@@ -102,6 +102,10 @@ def test_the_shipped_reference_holds_only_the_numbers_our_issues_give():
     (lambda d: d["tables"][1]["rows"][0].update(sucess=1.0), r"unknown key\(s\) sucess"),
     (lambda d: d.update(schema="ocra.paper_reference/0"), r"schema: expected 'ocra.paper_reference/1'"),
     (lambda d: d["tables"][1].update(key="table_1"), r"tables\[1\]\.key: 'table_1' is used twice"),
+    (lambda d: d["tables"][0]["rows"][0].update(evidence=[{"what": "depth", "metrics": "m.csv", "key": "k"}]),
+     r"rows\[0\]\.evidence\[0\]\.metrics: expected a .json metrics file"),
+    (lambda d: d["tables"][0]["rows"][0].update(evidence=[{"what": "depth", "metrics": "m.json"}]),
+     r"rows\[0\]\.evidence\[0\]: missing required key\(s\) key"),
 ])
 def test_a_malformed_reference_names_the_field(edit, message):
     data = small_reference()
@@ -220,6 +224,27 @@ def test_where_we_differ_is_built_from_the_measured_failures():
     assert "2 of 4 cell(s) not measured: not run: task scoop is not in params.yaml tasks" in text
     agree = paper.where_we_differ(build(stack_metrics(ours=(19, 1), dp=(5, 15))).tables[0])
     assert agree.startswith("No difference in the numbers") and "disagree" not in agree
+
+
+def test_where_we_differ_quotes_a_rows_measured_evidence():
+    """A row's `evidence` (a metrics file and a dotted key) is quoted where the row differs from
+    the paper, 'missing' where the file or key is absent, and kept in metrics/paper.json."""
+    data = small_reference()
+    data["tables"][0]["rows"][0]["evidence"] = [
+        {"what": "depth error on the cup (mm)", "metrics": "metrics/depth/stack.json",
+         "key": "object_median_abs_err_mm"},
+        {"what": "cam0 valid", "metrics": "metrics/quality/stack.json", "key": "object_depth_valid.cam0"},
+        {"what": "chamfer (mm)", "metrics": "metrics/clouds/stack.json", "key": "chamfer_mm"}]
+    ref = paper.parse_reference(data, known_variants=VARIANTS, variant_titles=VARIANT_TITLES)
+    metrics = {**stack_metrics(ours=(8, 11)), "metrics/depth/stack.json": {"object_median_abs_err_mm": 5.1746},
+               "metrics/quality/stack.json": {"object_depth_valid": {"cam0": 0.7356}}}
+    report = paper.build_report(ref, ("stack",), "stereo", metrics, {})
+    text = paper.where_we_differ(report.tables[0])
+    assert ("; measured: depth error on the cup (mm) 5.17, cam0 valid 0.736, chamfer (mm) missing") in text
+    ours = paper.report_metrics(report)["table_1"]["cells"]["stack"]["ours"]
+    assert ours["evidence"] == {"depth error on the cup (mm)": 5.1746, "cam0 valid": 0.7356, "chamfer (mm)": None}
+    reads = paper.read_inputs(ref, ROOT / "nowhere")[0]
+    assert {"metrics/depth/stack.json", "metrics/quality/stack.json", "metrics/clouds/stack.json"} <= set(reads)
 
 
 # ----------------------------------------------------------------------------- outputs

@@ -64,13 +64,13 @@ def test_the_simulation_key_ignores_a_tasks_perception_params(tmp_path, monkeypa
 
 
 def test_a_tasks_cameras_are_read_in_rig_order_and_checked(tmp_path):
-    from pipeline.tasks import task_spec
+    from pipeline.tasks import perceived_cameras, task_spec
 
     spec = task_spec("sweep", _params(tmp_path, cameras=["cam1"]))
-    assert spec.cameras == ("cam1",) and spec.perceived_cameras(["cam0", "cam1"]) == ["cam1"]
-    assert task_spec("stack", _params(tmp_path)).perceived_cameras(["cam0", "cam1"]) == ["cam0", "cam1"]
+    assert spec.cameras == ("cam1",) and perceived_cameras(["cam0", "cam1"], spec.cameras) == ["cam1"]
+    assert perceived_cameras(["cam0", "cam1"], task_spec("stack", _params(tmp_path)).cameras) == ["cam0", "cam1"]
     with pytest.raises(ValueError, match=r"cameras: \['cam3'\] not in the rig \(its cameras: cam0, cam1\)"):
-        task_spec("sweep", _params(tmp_path, cameras=["cam3"])).perceived_cameras(["cam0", "cam1"])
+        perceived_cameras(["cam0", "cam1"], task_spec("sweep", _params(tmp_path, cameras=["cam3"])).cameras)
     with pytest.raises(ParamsError, match="names a camera twice"):
         task_spec("sweep", _params(tmp_path, cameras=["cam0", "cam0"]))
     with pytest.raises(ParamsError, match="is not a camera name"):

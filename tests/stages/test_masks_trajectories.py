@@ -121,5 +121,5 @@ def test_a_tasks_cameras_pick_the_views_its_clouds_come_from(stack_task, tmp_pat
     assert not np.array_equal(a_both["object_cloud"][0], fc.object_cloud)
     assert one["completeness_mm"] is not None and both["completeness_mm"] is not None
     assert a_one["n_manipulated"].mean() <= a_both["n_manipulated"].mean()
-    with pytest.raises(clouds.CloudsError, match=r"names \['cam9'\], which rig.json does not have"):
+    with pytest.raises(clouds.CloudsError, match=r"tasks.<task>.cameras: \['cam9'\] not in the rig .*rig.json"):
         clouds.run(stack_task, tmp_path / "bad", params, workers=1, cameras=("cam9",), **dirs)
