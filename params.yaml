@@ -55,6 +55,16 @@ tasks:
     # every cup on val); deploy.force.min_n still holds
     grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10, min_height_m: 0.03, close_min_n: 0.0}
     release: set_down
+  texture_sort:
+    source: sim
+    episodes: 24
+    seed: 4000
+    prompts: {manipulated: front red prism, context: [white tray, black tray, back red prism]}
+    rotation: none   # carried upright, like the cups
+    # yaw 0: the fingers close along x, on the two flats the row turns to them (sim/tasks/texture_sort.py)
+    grasp: {approach: top, below_top_m: 0.03, pregrasp_m: 0.10, min_height_m: 0.03}
+    release: set_down
+    picks: 2         # a trial sorts both prisms, the front one first
   # the paper's depth analysis (Table VI): Stack's demonstrations and trials (the same world and
   # seeds), perceived through cam0 alone with its depth sensor, trained and tested that way
   stack_single_view:
@@ -358,6 +368,7 @@ train:
     sweep: [ours, dp_rgb, dp_wo_oc]
     fragile_cup: [ours, ours_wo_tactile]
     stack_single_view: [ours]
+    texture_sort: [ours, ours_wo_tactile, ours_wo_pretrain, ours_wo_fusion]
 export: {use_ema: true}
 # the LeRobot v3.0 export of each task's dataset (docs/lerobot.md)
 export_lerobot: {robot_type: ocra_object_centric, scene_cloud: false}
@@ -402,7 +413,7 @@ evaluate:
   seed_offset: {val: 100000, test: 200000}
   variants: [ours]
   camera_override: null
-  max_trial_s: 30.0
+  max_trial_s: 30.0    # per pick: a two-pick trial (texture_sort) gets twice
   video: true
   workers: null
 

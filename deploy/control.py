@@ -81,6 +81,10 @@ class ObjectToGripper:
     def grasped(self) -> bool:
         return self.T_object_gripper is not None
 
+    def forget_grasp(self) -> None:
+        """The object was let go: no offset until the next grasp records one."""
+        self.T_object_gripper = None
+
     def record_grasp(self, T_world_object, T_base_tcp) -> np.ndarray:
         """Measure and keep the grasp offset (call once the gripper has closed on the object)."""
         self.T_object_gripper = measure_grasp_offset(T_world_object, T_base_tcp, self.T_world_base)

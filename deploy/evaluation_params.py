@@ -54,7 +54,7 @@ class EvaluateParams:
     seed_offset: dict[str, int] = field(default_factory=lambda: {"val": 100_000, "test": 200_000})
     variants: list[str] = field(default_factory=lambda: ["ours"])
     camera_override: CameraOverride | None = None
-    max_trial_s: float = 30.0
+    max_trial_s: float = 30.0  # per pick (tasks.<task>.picks)
     video: bool = True
     # trials in parallel, one process each (single-threaded torch); null = one per core
     # (OCRA_WORKERS overrides). Outcomes don't depend on it: a trial runs on the simulator's clock.

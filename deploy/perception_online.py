@@ -27,8 +27,9 @@ from pipeline.clouds.fuse import frame_clouds
 from pipeline.depth.base import clip_depth_range
 from pipeline.depth.stereo import StereoPair
 from pipeline.formats import Prompts, Rig
-from pipeline.masks.base import label_names
-from pipeline.masks.classical import ObjectTracker, colour_candidates, colour_words, hsv_video
+from pipeline.masks.base import label_names, place_word
+from pipeline.masks.classical import (ObjectTracker, claim_lookalikes, colour_candidates, colour_words, hsv_video,
+                                      lookalike_groups)
 
 
 # depth.backend values online perception runs: stereo on the first two cameras' frames, or
@@ -69,8 +70,8 @@ class _OnlineTrack:
     """pipeline.masks.classical's ObjectTracker, fed one frame per call: until the object is
     first found each frame tries to acquire it; a lost frame is an empty mask."""
 
-    def __init__(self, p) -> None:
-        self.tracker = ObjectTracker(p)
+    def __init__(self, p, place: str | None = None, static: bool = False) -> None:
+        self.tracker = ObjectTracker(p, place, static)
 
     def step(self, cand: np.ndarray) -> np.ndarray:
         t = self.tracker
@@ -126,8 +127,17 @@ class OnlinePerception:
         self.words = [colour_words(n, cp.colours) for n in label_names(prompts)[1:]]
         if any(not w for w in self.words):
             raise ValueError(f"online classical masks need a colour word in every prompt, got {prompts}")
-        self.tracks = {c: [_OnlineTrack(cp) for _ in self.words] for c in self.cams}
+        self.places = [place_word(n) for n in label_names(prompts)[1:]]
+        self.groups = lookalike_groups(self.words, self.places)  # tracked jointly, as the batch stage does
+        self.reset_tracks()
         self.times = PartTimes()
+
+    def reset_tracks(self) -> None:
+        """Forget every object's track: the next frame acquires each anew (the runner's next
+        pick, whose manipulated object the prompt's place word names then)."""
+        cp = self.mask_p.classical
+        self.tracks = {c: [_OnlineTrack(cp, place, static=k > 0) for k, place in enumerate(self.places)]
+                       for c in self.cams}
 
     def step(self, rgbs: dict[str, np.ndarray], seed: int = 0,
              depths: dict[str, np.ndarray] | None = None) -> PerceivedFrame:
@@ -152,8 +162,10 @@ class OnlinePerception:
             for c, cam in enumerate(self.cams):
                 hsv = hsv_video(rgbs[cam][None], cp.blur_px)
                 cands = colour_candidates(hsv, self.words, cp)
+                tracks = self.tracks[cam]
+                frame = claim_lookalikes([cand[0] for cand in cands], [t.tracker for t in tracks], self.groups)
                 for k in reversed(range(len(cands))):  # the manipulated object wins ties
-                    labels[c][self.tracks[cam][k].step(cands[k][0])] = k + 1
+                    labels[c][tracks[k].step(frame[k])] = k + 1
         cams = [self.rig.cameras[c] for c in self.cams]
         with self.times.part("clouds"):
             fc = frame_clouds(list(depth), cams, self._frame_p, labels=list(labels), confidences=list(conf),
@@ -188,6 +200,17 @@ class OnlineTactile:
         self.reference: dict[str, np.ndarray] = {}
         self.prev: dict[str, np.ndarray] = {}
         self.times = PartTimes()
+
+    @classmethod
+    def for_rig(cls, force_model, rig, flow_params=None) -> OnlineTactile:
+        """For the rig's pads: the force model's cells in the pads' pixels."""
+        pad0 = next(iter(rig.tactile_pads.values()))
+        return cls(force_model, max(1, int(round(float(force_model.cell_mm) / pad0.mm_per_px))), flow_params)
+
+    def reset(self) -> None:
+        """Take the next frames as the unloaded references (a new grasp, the pads let go)."""
+        self.reference.clear()
+        self.prev.clear()
 
     def step(self, pad: str, frame: np.ndarray) -> np.ndarray:
         """One pad's (3, h, w) force field (zeros on its first, reference frame)."""

@@ -114,6 +114,20 @@ class ChunkPlanner:
     def clear(self) -> None:
         self.history.clear()
 
+    def new_pick(self) -> None:
+        """The next pick of a trial: no window, no plan, and a chunk still predicted for the last
+        pick collected and dropped (the worker stays up)."""
+        self._step_free.set()
+        if self._pending is not None:
+            try:
+                self._pending.result()
+            except Exception:  # noqa: BLE001 - a chunk nobody will execute
+                pass
+            self._pending = None
+        self.history.clear()
+        self.plan.clear()
+        self._speed_from = None
+
     def prefetch(self) -> None:
         """Start the first chunk's prediction now, from the current window, for the first
         control step: spliced in there whole (the arm holds still until then, so none of its

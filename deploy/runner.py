@@ -25,6 +25,9 @@ the TCP pose through that offset. Then one control step (``deploy.rate_hz``), in
 ``TrialResult.step_ms`` times 1-6, the sensor reads excluded; letting go and the retreat after
 a release are a phase, like the approach, and are not in the step's time.
 
+Several picks (``tasks.<task>.picks``, Texture Sort): after a release ``next_pick`` starts the
+next from perception alone, as the first; the trial completes with the last release.
+
 Touch: a policy whose inputs include tactile gets the pads (a force model is required) for its
 input, the grip loop's feedback, the slip reflex and the release rule's support check. Any other
 policy gets no touch at all: the runner never reads the pads, and the grip loop runs on the
@@ -99,11 +102,7 @@ class Runner:
                              "tactile force model (tactile_forces.model_dir; run the tactile_force_model stage)")
         # no touch: the pads are never read, whatever adapters were handed in
         self.tactile = tactile if self.touch else {}
-        self.online_tactile = None
-        if self.touch:
-            pad0 = next(iter(rig.tactile_pads.values()))
-            cell_px = max(1, int(round(float(force_model.cell_mm) / pad0.mm_per_px)))
-            self.online_tactile = OnlineTactile(force_model, cell_px)
+        self.online_tactile = OnlineTactile.for_rig(force_model, rig) if self.touch else None
         self.planner = ChunkPlanner(policy, self.o2g, self.p.horizon, self.p.rate_hz, data_fps, self.seed, async_replan)
         self.release_rule = ReleaseRule(self.spec.release, self.p.release, self.touch)
         self.result = TrialResult(grip_feedback="tactile" if self.touch else "gripper_force",
@@ -112,6 +111,7 @@ class Runner:
         self._last_target: np.ndarray | None = None
         self._pads_worker = None  # the pads' perception thread (observe), made on first use
         self._release_why: str | None = None  # the release rule let go this step (control_step)
+        self._pick_step0 = 0  # the control step this pick's first step was (the release rule's clock)
 
     # ------------------------------------------------------------------ observe
 
@@ -267,8 +267,8 @@ class Runner:
         normal, shear = self.check_safety(obs)
         target = self.planner.next_target()
         lifted = float(self.object_pose(obs)[2, 3] - self._T_world_object0[2, 3])
-        decision = self.release_rule.step(float(target.grip_force_n), lifted, shear, self.result.steps,
-                                          self.planner.planned_speed(target))
+        decision = self.release_rule.step(float(target.grip_force_n), lifted, shear,
+                                          self.result.steps - self._pick_step0, self.planner.planned_speed(target))
         command = float("nan")
         if decision.action == "carry":
             self.move(target.T_base_tcp, obs)
@@ -320,7 +320,8 @@ class Runner:
 
     def release(self, obs, why: str = "") -> None:
         self.gripper.set_position(OPEN_M)
-        self.result.released = True
+        self.result.picks_released += 1
+        self.result.released = self.result.picks_released >= self.spec.picks  # every pick let go
         self.note(f"released at step {self.result.steps}" + (f" ({why})" if why else ""))
         T = obs["robot"].T_base_tcp.copy()
         for _ in range(int(round(0.6 / self.p.dt))):
@@ -329,38 +330,29 @@ class Runner:
         T[2, 3] += RETREAT_M
         self.stream_to(T)
 
+    def next_pick(self) -> None:
+        """Forget the last pick's object, grasp and window: the next pick starts from perception."""
+        self.perception.reset_tracks()
+        if self.online_tactile is not None:
+            self.online_tactile.reset()
+        self.planner.new_pick()
+        self.o2g.forget_grasp()
+        self.safety.lost_frames = 0
+        self._T_world_object0, self._release_why, self._pick_step0 = None, None, self.result.steps
+        self.note(f"pick {self.result.picks_released + 1} of {self.spec.picks}")
+
     def run(self, max_s: float = 30.0) -> TrialResult:
         r = self.result
         t_end = self.clock.now() + max_s
         try:
-            self.approach_and_grasp()
-            while self.clock.now() < t_end:
-                t0, c0 = time.perf_counter(), time.process_time()
-                try:
-                    obs = self.observe(hold_prediction=True)
-                    self.push(obs)
-                    limited = len(self.safety.events)
-                    done = self.control_step(obs)
-                finally:
-                    self.planner.step_done()
-                step_ms = (time.perf_counter() - t0) * 1000.0 - obs["sense_ms"]
-                step_cpu_ms = (time.process_time() - c0) * 1000.0 - obs["sense_cpu_ms"]
-                if self._release_why is not None:  # letting go and the retreat: a phase, like the approach
-                    self.release(obs, self._release_why)
-                for e in self.safety.events[limited:]:  # commands the monitor limited this step
-                    r.trace.event(r.steps, f"{e.reason.value}: {e.detail}")
-                r.step_ms.append(step_ms)
-                r.step_cpu_ms.append(step_cpu_ms)
-                r.sense_ms.append(obs["sense_ms"])
-                r.perceive_ms.append(obs["perceive_ms"])
-                for part, ms in obs["perceive_parts_ms"].items():
-                    r.perceive_parts_ms.setdefault(part, []).append(ms)
-                r.steps += 1
-                self.planner.step = r.steps
-                if done:
-                    r.completed = True
+            for pick in range(self.spec.picks):
+                if pick:
+                    self.next_pick()
+                self.approach_and_grasp()
+                if not self.control_loop(t_end):
                     break
-                self.clock.wait(self.p.dt)
+            else:
+                r.completed = True
         except SafetyStop as stop:
             self.stop(stop)
         finally:
@@ -370,6 +362,32 @@ class Runner:
                 self._pads_worker = None
         r.events += [f"{e.reason.value}: {e.detail}" for e in self.safety.events]
         return r
+
+    def control_loop(self, t_end: float) -> bool:
+        """One pick's control steps, from the grasp to the release rule's end; False when the
+        trial's time ran out first."""
+        r = self.result
+        while self.clock.now() < t_end:
+            t0, c0 = time.perf_counter(), time.process_time()
+            try:
+                obs = self.observe(hold_prediction=True)
+                self.push(obs)
+                limited = len(self.safety.events)
+                done = self.control_step(obs)
+            finally:
+                self.planner.step_done()
+            step_ms = (time.perf_counter() - t0) * 1000.0 - obs["sense_ms"]
+            step_cpu_ms = (time.process_time() - c0) * 1000.0 - obs["sense_cpu_ms"]
+            if self._release_why is not None:  # letting go and the retreat: a phase, like the approach
+                self.release(obs, self._release_why)
+            for e in self.safety.events[limited:]:  # commands the monitor limited this step
+                r.trace.event(r.steps, f"{e.reason.value}: {e.detail}")
+            r.add_step(step_ms, step_cpu_ms, obs["sense_ms"], obs["perceive_ms"], obs["perceive_parts_ms"])
+            self.planner.step = r.steps
+            if done:
+                return True
+            self.clock.wait(self.p.dt)
+        return False
 
     def stop(self, stop: SafetyStop) -> None:
         self.result.stop_reason, self.result.stop_detail = stop.reason.value, str(stop)

@@ -112,7 +112,8 @@ class TrialResult:
     """What deploy.runner.Runner.run returns: how the trial ended and its per-step timings."""
 
     completed: bool = False
-    released: bool = False  # the gripper opened on the object (the release rule let go)
+    released: bool = False  # the gripper opened on the object (the release rule let go), on every pick
+    picks_released: int = 0  # the picks let go so far (tasks.<task>.picks)
     stop_reason: str | None = None
     stop_detail: str = ""
     steps: int = 0
@@ -127,3 +128,14 @@ class TrialResult:
     events: list[str] = field(default_factory=list)
     grip_feedback: str = "tactile"  # tactile | gripper_force
     trace: TrialTrace = field(default_factory=TrialTrace)  # per control step, for `ocra show trial`
+
+    def add_step(self, step_ms: float, step_cpu_ms: float, sense_ms: float, perceive_ms: float,
+                 perceive_parts_ms: dict[str, float]) -> None:
+        """One control step's timings (the runner's loop), and the step counted."""
+        self.step_ms.append(step_ms)
+        self.step_cpu_ms.append(step_cpu_ms)
+        self.sense_ms.append(sense_ms)
+        self.perceive_ms.append(perceive_ms)
+        for part, ms in perceive_parts_ms.items():
+            self.perceive_parts_ms.setdefault(part, []).append(ms)
+        self.steps += 1

@@ -122,6 +122,9 @@ class TaskSpec:
     # head: 180); its registered heading is unwrapped modulo it
     heading_period_deg: float = 360.0
     cameras: tuple[str, ...] = ()  # the rig cameras perception reads (empty: all)
+    # picks per trial: the runner grasps, carries and releases this many times, each time the
+    # object the manipulated prompt names then (texture_sort: "front red prism", twice)
+    picks: int = 1
 
     def __post_init__(self) -> None:
         for name in self.cameras:
@@ -135,6 +138,8 @@ class TaskSpec:
             if str(key).split(".")[0] not in PERCEPTION_SECTIONS or "." not in str(key):
                 raise ValueError(f"params: {key!r} is not a dotted key of a perception section "
                                  f"({', '.join(PERCEPTION_SECTIONS)}), e.g. 'clouds.mask_erode_px'")
+        if isinstance(self.picks, bool) or not isinstance(self.picks, int) or self.picks < 1:
+            raise ValueError(f"picks must be a whole number >= 1, got {self.picks!r}")
         if self.episodes <= 0:
             raise ValueError(f"episodes must be positive, got {self.episodes}")
         if self.rotation not in ROTATION_MODES:

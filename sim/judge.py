@@ -71,6 +71,7 @@ class Trial:
     released: bool  # the runner opened the gripper on the object
     still_held: bool  # a pad touches the manipulated object at the end
     movable_context: tuple[str, ...] = ()  # context objects the task is meant to move
+    picks: int = 1  # the picks the run was to make (a demonstration: one; tasks.<task>.picks)
 
 
 def footprint_local(scene, poses: np.ndarray, target: str) -> tuple[np.ndarray, np.ndarray]:
@@ -150,8 +151,8 @@ def judge_pick_place(trial: Trial) -> dict[str, Any]:
         where = "on" if placed["inside"] else "off"
         return out("outcome_failure", f"ended tipped over ({placed['tilt_deg']:.0f} deg), {where} the "
                                       f"{placed['target']}")
-    wrong = [o.name for o in scene.objects[1:] if o.name != placed["target"]
-             and resting_on(scene, final, o.name)["success"]]
+    wrong = [o.name for o in scene.objects[1:] if o.name != placed["target"] and "half_extents" in o.shape
+             and resting_on(scene, final, o.name)["success"]]  # the other surfaces it could sit on
     if wrong:
         return out("outcome_failure", f"ended on the wrong target ({wrong[0]}, not the {placed['target']})")
     offset = np.round(np.array(placed["offset_xy_m"]) * 1000).tolist()

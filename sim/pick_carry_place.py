@@ -179,7 +179,7 @@ class PickCarryPlace:
         elif name == "descend":
             self._segs[name] = _Seg(t0, t1, p_now, self.grasp, yaw_now, yaw_now)
         elif name == "lift":
-            target_top = self._target.pos[2] + self._target.top_z_offset
+            target_top = self._carry_over_top()
             cup_bottom = self.grasp[2] - s.grasp_dz - self.scene.manipulated.top_z_offset
             lift = max(target_top - cup_bottom, 0.0) + s.carry_clearance
             self._segs[name] = _Seg(t0, t1, p_now, p_now + np.array([0, 0, lift]), yaw_now, yaw_now)
@@ -207,6 +207,10 @@ class PickCarryPlace:
             back = p_now + np.array([0.3 * (self.start_pos[0] - p_now[0]), 0.06, 0.15])
             self._segs[name] = _Seg(t0, t1, p_now, back, yaw_now, 0.5 * (yaw_now + self.start_yaw))
         self.events[name] = t
+
+    def _carry_over_top(self) -> float:
+        """The height the carried object's bottom clears (plus the style's clearance): the target's top."""
+        return self._target.pos[2] + self._target.top_z_offset
 
     def _tilt_weight(self, t: float) -> float:
         """The wrist tilt comes in during the approach (the start pose is upright)."""

@@ -70,7 +70,7 @@ class RobotWorld:
         srng = np.random.default_rng(scene_ss)
         self.world = world_for(task, world=world)
         if variant is None:
-            variant = self.world.episode_variant(int(seed))
+            variant = self.world.trial_variant(int(seed))
         self.scene = build_scene(task, srng, self.cfg, "robot", variant, world=self.world.name)
         self.model = mujoco.MjModel.from_xml_string(self.scene.xml)
         self.model.opt.timestep = self.cfg.timestep
@@ -230,16 +230,18 @@ class RobotWorld:
 
 
 def truth_success(world: RobotWorld, stop_reason: str | None = None, completed: bool = False,
-                  released: bool | None = None) -> dict[str, Any]:
+                  released: bool | None = None, picks: int = 1) -> dict[str, Any]:
     """Judge a finished trial from simulator truth with the task world's judge: ``outcome`` is
     "success", "process_failure" (no coherent trajectory: safety stop, collision, drop during the
     carry, stall) or "outcome_failure" (the motion completed and the object was released, but
     it ended wrong), with a ``reason`` and the figures (sim/judge.py).
 
     ``released``: whether the runner opened the gripper on the object (None: it did when the
-    loop ``completed``)."""
+    loop ``completed``); ``picks``: the trial's picks (tasks.<task>.picks), for a world whose
+    trial is more than one pick (sim/tasks/texture_sort.py)."""
     _, pad_obj = world.pads.world_forces(world.data)
     trial = Trial(scene=world.scene, final_poses=world.object_poses(), log=world.log, stop_reason=stop_reason,
                   completed=bool(completed), released=bool(completed if released is None else released),
-                  still_held=bool(np.any(pad_obj == 0)), movable_context=world.world.movable_context)
+                  still_held=bool(np.any(pad_obj == 0)), movable_context=world.world.movable_context,
+                  picks=int(picks))
     return world.world.judge(trial)

@@ -62,6 +62,8 @@ class SceneObject:
     def half_width(self) -> float:
         """Half the widest horizontal extent: how far open fingers must clear the object's axis."""
         s = self.shape
+        if s["type"] == "prism":  # its corners: the circumradius
+            return float(s["across_flats"] / 2 / np.cos(np.pi / int(s["sides"])))
         return s["radius"] if s["type"] in ("cylinder", "sphere") else float(max(s["half_extents"][:2]))
 
     @property
@@ -70,7 +72,7 @@ class SceneObject:
         s = self.shape
         if s["type"] == "sphere":
             return s["radius"]
-        return s["half_height"] if s["type"] == "cylinder" else s["half_extents"][2]
+        return s["half_height"] if s["type"] in ("cylinder", "prism") else s["half_extents"][2]
 
 
 @dataclass

@@ -134,8 +134,8 @@ def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim
                         SimClock(world, real_time), force_model=force_model, seed=seed,
                         record_video=video_path is not None,
                         data_fps=world.cfg.fps, spec=spec or task_spec(task), depth_params=depth)
-        res = runner.run(eval_params.max_trial_s)
-        verdict = truth_success(world, res.stop_reason, res.completed, res.released)
+        res = runner.run(eval_params.max_trial_s * runner.spec.picks)  # max_trial_s is per pick
+        verdict = truth_success(world, res.stop_reason, res.completed, res.released, runner.spec.picks)
         if video_path is not None and res.frames:
             from deploy.trace import trace_path
             from pipeline.video import write_video

@@ -44,7 +44,7 @@ def simulation_key(task: str) -> str:
     # perception's, the labels' and the robot's, not the simulation's: the scene, the demonstrator
     # and what the cameras and pads record come from the world, the seed and the two sections
     # (every rig camera is recorded; `cameras` only picks those perception reads)
-    for robot_side in ("params", "heading_period_deg", "rotation", "grasp", "release", "cameras"):
+    for robot_side in ("params", "heading_period_deg", "rotation", "grasp", "release", "cameras", "picks"):
         spec.pop(robot_side)
     return store.hash_params({"code": code_fingerprint("simulate"), "task": task, "spec": spec,
                               "simulate": asdict(load_section("simulate")),

@@ -55,6 +55,27 @@ def label_names(prompts: Prompts) -> list[str]:
     return ["background", prompts.manipulated, *prompts.context]
 
 
+# A place word in a prompt ("front red prism") picks one of several look-alike candidates at
+# frame 0: its image centroid's row or column, largest or smallest. "front" is the one nearest
+# the cameras (lowest in an image looking down on the table), "back" the farthest.
+SPATIAL_WORDS = {"front": (0, 1), "back": (0, -1), "left": (1, -1), "right": (1, 1)}
+
+
+def place_word(prompt: str) -> str | None:
+    """The prompt's place word (SPATIAL_WORDS), None when it names no place."""
+    words = [w for w in prompt.lower().replace(",", " ").split() if w in SPATIAL_WORDS]
+    if len(words) > 1:
+        raise ValueError(f"prompt {prompt!r} names more than one place ({', '.join(words)}); give one "
+                         f"of {', '.join(SPATIAL_WORDS)}")
+    return words[0] if words else None
+
+
+def by_place(centres: np.ndarray, place: str) -> int:
+    """Index of the (N, 2) image centres (row, col) the place word picks."""
+    axis, sign = SPATIAL_WORDS[place]
+    return int(np.argmax(sign * np.asarray(centres, float)[:, axis]))
+
+
 def no_object_error(episode: Episode, camera: str, prompt: str, how: str) -> MaskError:
     return MaskError(
         f"episode {episode.dir}: view {camera}, frame 0: no object matches the prompt "

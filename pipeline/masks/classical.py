@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from pipeline.formats import Episode, Prompts, Rig
-from pipeline.masks.base import MaskResult, label_names, no_object_error
+from pipeline.masks.base import MaskResult, by_place, label_names, no_object_error, place_word
 from pipeline.masks.config import ClassicalParams, HsvRange, MaskParams
 
 
@@ -72,11 +72,14 @@ def colour_candidates(hsv: np.ndarray, colours_per_object: list[list[str]],
     """Per object: (T, H, W) bool pixels of its colour(s), ties between objects resolved by
     the nearer prototype; None for objects without a colour word."""
     cands: list[np.ndarray | None] = []
-    for words in colours_per_object:
+    first_of: dict[tuple[str, ...], int] = {}  # objects of the same colour words share one candidate
+    for i, words in enumerate(colours_per_object):
         if not words:
             cands.append(None)
             continue
-        cands.append(in_ranges(hsv, [r for w in words for r in p.colours[w]]))
+        first_of.setdefault(tuple(words), i)
+        cands.append(in_ranges(hsv, [r for w in words for r in p.colours[w]]) if first_of[tuple(words)] == i
+                      else None)
     coloured = [i for i, c in enumerate(cands) if c is not None]
     if len(coloured) > 1:
         claims = np.stack([cands[i] for i in coloured])
@@ -92,6 +95,10 @@ def colour_candidates(hsv: np.ndarray, colours_per_object: list[list[str]],
             for k, i in enumerate(coloured):
                 c = cands[i]
                 c[contested] = winner == k
+    # look-alikes ("front red prism", "back red prism"): each tracker picks its own by place
+    for i, words in enumerate(colours_per_object):
+        if words and first_of[tuple(words)] != i:
+            cands[i] = cands[first_of[tuple(words)]].copy()
     return cands
 
 
@@ -129,16 +136,28 @@ def components(mask: np.ndarray, min_area: int) -> list[np.ndarray]:
     return [lab == i for i in keep]
 
 
+LOOKALIKE_AREA = 0.3  # a blob this fraction of the largest may be the one a place word names
+HOME_MARGIN_PX = 2  # a context look-alike keeps to its frame-0 mask grown by this (claim_lookalikes)
+
+
+
+
+def _on_border(mask: np.ndarray) -> bool:
+    return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+
+
 def _centroid(mask: np.ndarray) -> np.ndarray:
     return np.argwhere(mask).mean(axis=0)
 
 
 def pick_continuation(comps: list[np.ndarray], ref: np.ndarray, near: np.ndarray,
-                      p: ClassicalParams) -> np.ndarray:
+                      p: ClassicalParams, lookalikes: bool = False) -> np.ndarray:
     """The candidate that continues the track: among blobs inside the search area, the one
     overlapping the last mask most (nearest to it when none overlaps, e.g. after a loss),
     plus the pieces next to it (the same object cut in two by an occluder). Other blobs of
-    the same colour in the search area are left out."""
+    the same colour in the search area are left out; with ``lookalikes`` (a prompt with a
+    place word: another object looks the same) so is a piece as large as a look-alike that
+    does not overlap the last mask."""
     touching = [c for c in comps if (c & near).any()]
     if not touching:
         return np.zeros_like(ref)
@@ -148,6 +167,8 @@ def pick_continuation(comps: list[np.ndarray], ref: np.ndarray, near: np.ndarray
     mask = core.copy()
     for c in touching:
         if c is not core and (c & around).any() and (c & near).any():
+            if lookalikes and not (c & ref).any() and c.sum() >= LOOKALIKE_AREA * core.sum():
+                continue
             mask |= c
     return mask
 
@@ -157,11 +178,15 @@ class ObjectTracker:
     one (deploy.perception_online) are both this loop.
 
     `acquire` takes the largest blob clear of the border plus the pieces next to it (an
-    occluder can cut the object in two); `step` keeps the candidate that continues the track
-    and returns None for a frame where the object is lost."""
+    occluder can cut the object in two); with a ``place`` (the prompt's place word,
+    pipeline.masks.base.SPATIAL_WORDS) it takes, of the blobs clear of the border at least
+    ``LOOKALIKE_AREA`` of the largest, the one at that place. `step` keeps the candidate that
+    continues the track and returns None for a frame where the object is lost."""
 
-    def __init__(self, p: ClassicalParams) -> None:
-        self.p = p
+    def __init__(self, p: ClassicalParams, place: str | None = None, static: bool = False) -> None:
+        """``static``: a context look-alike, kept to its frame-0 place (``home``, claim_lookalikes)."""
+        self.p, self.place, self.static = p, place, static
+        self.home: np.ndarray | None = None
         self.ref: np.ndarray | None = None  # the last good mask
         self.first_area = self.last_area = 0
         self.missed = 0  # frames since the object was last seen
@@ -175,19 +200,28 @@ class ObjectTracker:
         comps = components(clean(cand, p), p.min_area_px)
         if not comps:
             return None
+        big: list[np.ndarray] = []
+        if self.place is not None and len(comps) > 1:
+            big = [c for c in comps if c.sum() >= LOOKALIKE_AREA * comps[0].sum() and not _on_border(c)]
+            if len(big) > 1:
+                pick = big[by_place(np.array([_centroid(c) for c in big]), self.place)]
+                comps = [pick] + [c for c in comps if c is not pick]
         self.ref = comps[0]
         near = self._near(p.search_margin_px)
         for comp in comps[1:]:
-            if (comp & near).any():
+            if (comp & near).any() and not any(comp is b for b in big):  # a look-alike is not a piece
                 self.ref = self.ref | comp
         self.first_area = self.last_area = int(self.ref.sum())
+        if self.static and self.place is not None:
+            self.home = cv2.dilate(self.ref.astype(np.uint8), _disk(HOME_MARGIN_PX)).astype(bool)
         return self.ref
 
     def step(self, cand: np.ndarray) -> np.ndarray | None:
         """The object's mask in the next frame's (H, W) candidate, or None where it is lost."""
         p = self.p
         margin = min(p.search_margin_px * (1 + self.missed), max(p.reacquire_margin_px, p.search_margin_px))
-        mask = pick_continuation(components(clean(cand, p), p.min_area_px), self.ref, self._near(margin), p)
+        mask = pick_continuation(components(clean(cand, p), p.min_area_px), self.ref, self._near(margin), p,
+                                 lookalikes=self.place is not None)
         area = int(mask.sum())
         if area > p.max_growth * self.last_area:
             # something of the same colour merged in (hand, neighbour): keep what lies near
@@ -204,10 +238,63 @@ class ObjectTracker:
         return mask
 
 
-def track(cands: np.ndarray, p: ClassicalParams) -> tuple[np.ndarray, list[int]] | None:
-    """Follow one object through a view. Returns (T, H, W) masks and the lost frames, or None
-    when frame 0 has no candidate at all (the caller names episode, view and prompt)."""
-    tracker = ObjectTracker(p)
+def lookalike_groups(words: list[list[str]], places: list[str | None]) -> list[list[int]]:
+    """The objects that look alike (the same colour words, each prompt with a place word), in
+    groups of two or more: they are tracked jointly (``claim_lookalikes``)."""
+    groups: dict[tuple[str, ...], list[int]] = {}
+    for k, (w, place) in enumerate(zip(words, places)):
+        if w and place is not None:
+            groups.setdefault(tuple(w), []).append(k)
+    return [g for g in groups.values() if len(g) > 1]
+
+
+def claim_lookalikes(cands: list[np.ndarray], trackers: list[ObjectTracker], groups: list[list[int]]) -> list:
+    """One frame's (H, W) candidates, split between look-alikes. Their blobs merge wherever two
+    touch or cross in the image, and a colour cannot say which pixel is whose; what can is
+    that only the manipulated one moves. So each context look-alike keeps to where frame 0
+    found it (``ObjectTracker.home``: that mask grown by HOME_MARGIN_PX), and the manipulated
+    one gets the rest: crossing in front of a context look-alike it loses the pixels there for
+    those frames, and never takes the other's track over."""
+    out = list(cands)
+    for group in groups:
+        homes = {k: trackers[k].home for k in group if trackers[k].home is not None}
+        for k in group:
+            if k in homes:
+                out[k] = cands[k] & homes[k]
+            elif homes:
+                out[k] = cands[k] & ~np.logical_or.reduce([h for j, h in homes.items() if j != k])
+    return out
+
+
+def track_all(cands: list[np.ndarray | None], p: ClassicalParams, places: list[str | None],
+              groups: list[list[int]]) -> list[tuple[np.ndarray, list[int]] | None]:
+    """``track`` for every object of a view at once, frame by frame, look-alikes jointly
+    (``groups``, ``claim_lookalikes``); None for an object frame 0 has no candidate for (and
+    for a None candidate)."""
+    trackers = [ObjectTracker(p, place, static=k > 0) for k, place in enumerate(places)]
+    first = [None if c is None else trackers[k].acquire(c[0]) for k, c in enumerate(cands)]
+    T = next(len(c) for c in cands if c is not None)
+    masks = [None if f is None else np.zeros(cands[k].shape, bool) for k, f in enumerate(first)]
+    lost: list[list[int]] = [[] for _ in cands]
+    live = [k for k, f in enumerate(first) if f is not None]
+    for k in live:
+        masks[k][0] = first[k]
+    for t in range(1, T):
+        frame = claim_lookalikes([None if c is None else c[t] for c in cands], trackers, groups)
+        for k in live:
+            mask = trackers[k].step(frame[k])
+            if mask is None:
+                lost[k].append(t)
+            else:
+                masks[k][t] = mask
+    return [None if masks[k] is None else (masks[k], lost[k]) for k in range(len(cands))]
+
+
+def track(cands: np.ndarray, p: ClassicalParams, place: str | None = None) -> tuple[np.ndarray, list[int]] | None:
+    """Follow one object through a view (``place``: its prompt's place word). Returns (T, H, W)
+    masks and the lost frames, or None when frame 0 has no candidate at all (the caller names
+    episode, view and prompt)."""
+    tracker = ObjectTracker(p, place)
     first = tracker.acquire(cands[0])
     if first is None:
         return None
@@ -249,9 +336,11 @@ class ClassicalSegmenter:
                         claimed |= cand
                 cands = [moving & ~claimed if cand is None else cand for cand in cands]
             lost[cam] = {}
+            places = [place_word(n) for n in names[1:]]
+            results = track_all(cands, self.p, places, lookalike_groups(words, places))
             # later labels never overwrite earlier ones: the manipulated object wins ties
             for k in reversed(range(len(cands))):
-                result = track(cands[k], self.p)
+                result = results[k]
                 if result is None:
                     how = (f"no pixels of colour {', '.join(words[k])} in "
                            f"{self.p.min_area_px}+ px blobs") if words[k] else (

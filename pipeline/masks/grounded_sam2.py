@@ -2,7 +2,9 @@
 
 Per view: the prompts become one GroundingDINO caption ("red cup. brown box."); each prompt
 takes the query box that scores highest on that prompt's own tokens (above the box and text
-thresholds), so two objects never share a box by accident. The boxes prompt SAM2's video
+thresholds), so two objects never share a box by accident; a prompt with a place word ("front
+red prism", pipeline.masks.base.SPATIAL_WORDS) takes, of its boxes over both thresholds, the one
+at that place. The boxes prompt SAM2's video
 predictor on frame 0 (a box is SAM2's point labels 2 and 3 at its corners) and SAM2 carries
 every object through the view, frame by frame, with its memory. A frame where SAM2's
 object score says "not present", or whose mask is empty, counts as lost for that object.
@@ -21,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.formats import Episode, Prompts, Rig
-from pipeline.masks.base import MaskError, MaskResult, label_names, no_object_error
+from pipeline.masks.base import MaskError, MaskResult, by_place, label_names, no_object_error, place_word
 from pipeline.masks.config import GroundedSam2Params, MaskParams
 
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -108,6 +110,10 @@ class GroundedSam2Segmenter:
                 found.append(None)
                 continue
             q = int(np.argmax(np.where(ok, phrase_scores, -1.0)))
+            place = place_word(phrases[len(found)])
+            if place is not None:  # look-alikes: of the boxes the phrase takes, the one at its place
+                qs = np.flatnonzero(ok)
+                q = int(qs[by_place(boxes[qs][:, [1, 0]], place)])
             cx, cy, w, h = boxes[q]
             box = np.array([(cx - w / 2) * W, (cy - h / 2) * H, (cx + w / 2) * W, (cy + h / 2) * H])
             box = np.clip(box, 0, [W - 1, H - 1, W - 1, H - 1])

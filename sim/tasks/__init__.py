@@ -23,6 +23,11 @@ and optionally
                                 default sim.judge.resting_on (the object upright on its target)
     def episode_variant(n) -> str | None
                                 the scene variant of episode n / trial seed n (default None)
+    def trial_variant(n) -> str | None
+                                the scene variant of trial seed n, when a trial starts from other
+                                scenes than the demonstrations show (default episode_variant)
+    PICKS: int                  picks in one trial (default 1); tasks.<task>.picks must say the
+                                same (sim/tasks/texture_sort.py: two prisms, one pick each)
     MOVABLE_CONTEXT: tuple[str, ...]
                                 context objects the task is meant to move (not collisions)
     def observe(log: sim.judge.TrialLog, scene, object_poses, t) -> None
@@ -60,6 +65,7 @@ class World:
     movable_context: tuple[str, ...]
     assets: str
     crush_n: float | None = None  # CRUSH_N: watch the grip every physics step
+    picks: int = 1  # PICKS: picks in one trial
 
     def scene(self, rng, cfg, variant):
         return self.module.scene(rng, cfg, variant)
@@ -83,6 +89,10 @@ class World:
     def episode_variant(self, n: int) -> str | None:
         fn = getattr(self.module, "episode_variant", None)
         return None if fn is None else fn(int(n))
+
+    def trial_variant(self, n: int) -> str | None:
+        fn = getattr(self.module, "trial_variant", None)
+        return self.episode_variant(n) if fn is None else fn(int(n))
 
     def demonstrator(self, *args, **kwargs):
         return self.module.demonstrator(*args, **kwargs)
@@ -124,8 +134,11 @@ def load_world(name: str) -> World:
     crush = getattr(module, "CRUSH_N", None)
     if crush is not None and not (isinstance(crush, (int, float)) and not isinstance(crush, bool) and crush > 0):
         raise ValueError(f"task world {name!r}: CRUSH_N must be a positive force in N (a number), got {crush!r}")
+    picks = getattr(module, "PICKS", 1)
+    if isinstance(picks, bool) or not isinstance(picks, int) or picks < 1:
+        raise ValueError(f"task world {name!r}: PICKS must be a whole number >= 1, got {picks!r}")
     return World(name, module, prompts, duration, movable, str(getattr(module, "ASSETS", "")),
-                 None if crush is None else float(crush))
+                 None if crush is None else float(crush), picks)
 
 
 def _spec(task: str, params_path=None):
@@ -148,7 +161,10 @@ def world_name(task: str, params_path=None) -> str:
 
 def check_spec(task: str, spec, world: World) -> None:
     """The spec's prompts (when given) must be the world's: the detector is told what the
-    scene holds."""
+    scene holds. Its picks must be the world's: a trial is what the world's judge judges."""
+    if spec is not None and spec.picks != world.picks:
+        raise ValueError(f"params.yaml: tasks.{task}.picks is {spec.picks}, but a trial of world {world.name!r} "
+                         f"is {world.picks} pick(s): set tasks.{task}.picks: {world.picks}")
     if spec is None or spec.prompts is None:
         return
     given = spec.prompts.to_prompts()

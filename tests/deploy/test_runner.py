@@ -581,3 +581,37 @@ def test_plan_grasp_centre_top_takes_the_handle_not_the_head():
     assert np.linalg.norm(fitted[:2] - [0.03, 0.0]) > 0.01
     with pytest.raises(ValueError, match="grasp.centre"):
         GraspSpec(centre="middle")
+
+
+class SortingOracle(OraclePolicy):
+    """The oracle, one target per pick: once it has let go and the object it is handed is far
+    from where it put the last one, the next pick (the next target label) starts."""
+
+    def __init__(self, labels):
+        super().__init__(labels[0], carry_z=0.17)
+        self.labels, self.pick = list(labels), 0
+
+    def predict(self, window, seed=0):
+        s = np.asarray(window["observation.state"][-1], float)
+        if self.phase == "release" and np.linalg.norm(s[:2] - self.goal_xy) > 0.05:
+            self.pick += 1
+            self.label, self.phase, self.bottom = self.labels[self.pick], "lift", None
+        return super().predict(window, seed)
+
+
+def test_two_picks_sort_both_prisms_through_the_whole_loop():
+    """tasks.texture_sort.picks: 2: after the first release the runner perceives, grasps and
+    carries the prism the prompt's place word names then, and the trial completes with the second."""
+    from deploy.config import DeployParams
+    from deploy.evaluation_params import EvaluateParams
+    from sim.tasks import texture_sort
+    from stages.evaluate import run_trial
+
+    seed = 100_001
+    front = texture_sort.trial_variant(seed).split("/")[0]
+    labels = [2, 3] if front == "hex" else [3, 2]  # white tray: the hexagon's side
+    oracle = SortingOracle(labels)
+    t = run_trial("texture_sort", oracle, seed, EvaluateParams(trials=1, max_trial_s=20.0), DeployParams())
+    assert t["outcome"] == "success", t
+    assert oracle.pick == 1 and t["completed"] and t["released"]
+    assert sum("released" in e for e in t["events"]) == 2 and any(e == "pick 2 of 2" for e in t["events"])

@@ -158,3 +158,60 @@ def test_truth_backend_refuses_recorded_episodes(tmp_path):
     with pytest.raises(MaskError, match="truth"):
         TruthMasks(MaskParams(backend="truth"))(_episode(tmp_path), make_rig(W, H), frames,
                                                 Prompts("red cup"))
+
+
+def _lookalikes(gap_px: int) -> np.ndarray:
+    """(T, H, W, 3) frames: two red blocks of one size, the lower-left one nearer the camera,
+    ``gap_px`` apart in x; the lower one moves up and right over the frames."""
+    frames = np.empty((T, H, W, 3), np.uint8)
+    frames[:] = WOOD
+    for t in range(T):
+        frames[t, 30:38, 10 + t // 2:16 + t // 2] = RED  # front
+        frames[t, 14:22, 16 + gap_px:22 + gap_px] = RED  # back
+    return frames
+
+
+@pytest.mark.parametrize("gap_px", [14, 4])
+def test_a_place_word_picks_one_of_two_lookalikes_and_keeps_it(tmp_path, gap_px):
+    frames = _lookalikes(gap_px)
+    prompts = Prompts("front red prism", ("back red prism",))
+    result = segment_episode(MaskParams(), _episode(tmp_path), make_rig(W, H), {"cam0": frames, "cam1": frames},
+                             prompts)
+    lab = result.labels[0]
+    for t in range(T):
+        assert (lab[t, 31:37, 11 + t // 2:15 + t // 2] == 1).all()  # the front block (inside its rounded corners)
+        assert (lab[t, 15:21, 17 + gap_px:21 + gap_px] == 2).all()  # the back one: never a piece of the front
+    assert not result.lost["cam0"]["front red prism"] and not result.lost["cam0"]["back red prism"]
+
+
+def test_the_moving_lookalike_crosses_in_front_of_the_other_and_keeps_its_track(tmp_path):
+    """The manipulated block rises through the image past the still one (touching, then in
+    front of it, then clear above it): neither track takes the other's block."""
+    frames = np.empty((T, H, W, 3), np.uint8)
+    frames[:] = WOOD
+    tops = [36 - 3 * t for t in range(T)]  # the front block's top row: 36 -> 3
+    for t, top in enumerate(tops):
+        frames[t, 18:26, 28:36] = RED  # the back block, still
+        frames[t, top:top + 8, 26:34] = RED  # the front one, drawn over it where they cross
+    prompts = Prompts("front red prism", ("back red prism",))
+    lab = segment_episode(MaskParams(), _episode(tmp_path), make_rig(W, H), {"cam0": frames, "cam1": frames},
+                          prompts).labels[0]
+    for t, top in enumerate(tops):
+        front = np.zeros((H, W), bool)
+        front[top:top + 8, 26:34] = True
+        back = np.zeros((H, W), bool)
+        back[18:26, 28:36] = True
+        assert not (lab[t][back & ~front] == 1).any(), t  # never the still block's visible pixels
+        if top + 8 <= 18 or top >= 26:  # apart: each block its own, whole (inside rounded corners)
+            assert (lab[t, top + 1:top + 7, 27:33] == 1).all(), t
+            assert (lab[t, 19:25, 29:35] == 2).all(), t
+
+
+def test_place_words():
+    from pipeline.masks.base import by_place, place_word
+
+    assert place_word("front red prism") == "front" and place_word("red cup") is None
+    with pytest.raises(ValueError, match="more than one place"):
+        place_word("front left red prism")
+    centres = np.array([[30.0, 10.0], [12.0, 40.0]])  # (row, col)
+    assert [by_place(centres, w) for w in ("front", "back", "left", "right")] == [0, 1, 0, 1]

@@ -38,7 +38,12 @@ def test_world_by_dotted_path_and_broken_worlds(tmp_path, monkeypatch):
     (pkg / "text_crush.py").write_text(
         "from sim.tasks.stack import DURATION_S, PROMPTS, demonstrator, judge, scene  # noqa: F401\n"
         "CRUSH_N = 'four'\n")
+    (pkg / "bad_picks.py").write_text(
+        "from sim.tasks.stack import DURATION_S, PROMPTS, demonstrator, judge, scene  # noqa: F401\n"
+        "PICKS = 1.5\n")
     monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(ValueError, match="PICKS must be a whole number >= 1, got 1.5"):
+        load_world("reg_worlds.bad_picks")
     with pytest.raises(ValueError, match="lacks DURATION_S, scene, demonstrator, judge"):
         load_world("reg_worlds.halfway")
     with pytest.raises(ValueError, match="MOVABLE_CONTEXT names \\['green box'\\]"):

@@ -1,0 +1,65 @@
+"""Does a trained policy pick the demonstrated side where the choice is made? Offline, on a
+task's dataset: the windows where the object has not yet moved sideways in its observed state
+(under ``--still-mm`` in x over the observation steps) and the demonstrated chunk then moves it
+more than ``--moves-mm`` in x. Per episode, the fraction of those windows whose predicted
+chunk moves the same way.
+
+    python tools/decision_check.py --task texture_sort --variant ours --variant ours_wo_tactile
+
+Texture Sort's side is chosen there (docs/status.md, Texture Sort): at chance on the held-out
+first-pick demonstrations, touch or not. It reads models/<task>/train/<variant>/ (EMA weights)
+and data/dataset/<task>.zarr, and prints one line per variant and split.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import torch
+
+
+def decision_agreement(task: str, variant: str, split: str, still_mm: float, moves_mm: float) -> dict[int, tuple]:
+    from ocra_policy.load import load_policy
+    from ocra_policy.observation import ACTION, STATE
+    from ocra_policy.weights import EMA_NAME
+    from ocra_train.windows import PolicyDataset
+
+    policy = load_policy(f"models/{task}/train/{variant}", EMA_NAME)
+    c = policy.config
+    keys = list(dict.fromkeys([*c.input_keys, STATE, ACTION]))
+    ds = PolicyDataset(f"data/dataset/{task}.zarr", split, keys, c.horizon, c.n_obs_steps, c.n_action_steps)
+    episode = np.searchsorted(ds.episode_ends, ds.windows[:, 0].numpy(), side="right")
+    batch = ds.batch(torch.arange(len(ds)))
+    state = batch[STATE].numpy()
+    start = c.n_obs_steps - 1
+    shown_dx = batch[ACTION][:, start:start + c.n_action_steps, 0].numpy().sum(1)
+    still = np.abs(state[:, -1, 0] - state[:, 0, 0]) < still_mm / 1000
+    rows = np.flatnonzero(still & (np.abs(shown_dx) > moves_mm / 1000))
+    if len(rows) == 0:
+        return {}
+    inputs = {k: v[torch.from_numpy(rows)].numpy() for k, v in batch.items() if k in c.input_keys}
+    predicted_dx = policy.predict(inputs, seed=0)[:, :, 0].sum(1)
+    agree: dict[int, list[bool]] = {}
+    for j, r in enumerate(rows):
+        agree.setdefault(int(episode[r]), []).append(bool(np.sign(predicted_dx[j]) == np.sign(shown_dx[r])))
+    return {e: (float(np.mean(v)), len(v)) for e, v in sorted(agree.items())}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--task", required=True)
+    ap.add_argument("--variant", action="append", required=True)
+    ap.add_argument("--still-mm", type=float, default=2.0)
+    ap.add_argument("--moves-mm", type=float, default=6.0)
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    for variant in a.variant:
+        for split in ("train", "val"):
+            res = decision_agreement(a.task, variant, split, a.still_mm, a.moves_mm)
+            print(variant, split, "episode: agreement (windows)",
+                  ", ".join(f"{e}: {f:.2f} ({n})" for e, (f, n) in res.items()))
+
+
+if __name__ == "__main__":
+    main()
