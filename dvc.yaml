@@ -306,7 +306,26 @@ stages:
         - pipeline/video.py
       params:
         - policy
-        - train
+        # train's keys one by one, so that a variant added to one task's list re-runs that task alone
+        # (tests/stages/test_stage_params.py checks every TrainParams field is here)
+        - train.seed
+        - train.steps
+        - train.batch_size
+        - train.lr
+        - train.alpha_lr_scale
+        - train.weight_decay
+        - train.warmup_steps
+        - train.ema_power
+        - train.ema_max_decay
+        - train.checkpoint_every
+        - train.log_every
+        - train.val_every
+        - train.eval_stride
+        - train.threads
+        - train.workers
+        - train.nproc
+        - train.mirror_x
+        - train.variants.${key}
       outs:
         - models/${key}/train:
             persist: true
@@ -389,7 +408,7 @@ stages:
         - tactile_sensor
         - tactile_flow
         - tactile_forces
-        - train.variants
+        - train.variants.${key}   # its own task's list only: adding a variant to one task re-runs that task alone
       outs:
         - reports/evaluate/${key}
         - reports/evaluate/${key}.md:

@@ -57,7 +57,9 @@ tasks:
     release: set_down
   texture_sort:
     source: sim
-    episodes: 24
+    # 72, not 24: the first pick is the one touch decides, and 24 gave the training split 10 of
+    # them (val, Ours: 1 of 10 trials with 24, 5 of 10 with 72; docs/status.md)
+    episodes: 72
     seed: 4000
     prompts: {manipulated: front red prism, context: [white tray, black tray, back red prism]}
     rotation: none   # carried upright, like the cups
@@ -77,6 +79,19 @@ tasks:
     grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10, min_height_m: 0.03}
     release: set_down
     cameras: [cam0]
+    params: {depth.backend: sensor}
+  # the depth analysis's other row: Texture Sort's demonstrations and trials (the same world and
+  # seeds) perceived through both cameras' depth sensors, trained and tested that way (Ours only)
+  texture_sort_sensor:
+    source: sim
+    world: texture_sort
+    episodes: 72
+    seed: 4000
+    prompts: {manipulated: front red prism, context: [white tray, black tray, back red prism]}
+    rotation: none
+    grasp: {approach: top, below_top_m: 0.03, pregrasp_m: 0.10, min_height_m: 0.03}
+    release: set_down
+    picks: 2
     params: {depth.backend: sensor}
 
 # `make demo`, the quick tour, runs these tasks' stages and the shared ones they need
@@ -364,11 +379,12 @@ train:
   variants:
     default: [ours]
     stack: [ours, dp_rgb, dp_wo_oc]
-    weight_sort: [ours, ours_wo_tactile]
+    weight_sort: [ours, ours_wo_tactile, ours_wo_pretrain, ours_wo_fusion]
     sweep: [ours, dp_rgb, dp_wo_oc]
     fragile_cup: [ours, ours_wo_tactile]
     stack_single_view: [ours]
     texture_sort: [ours, ours_wo_tactile, ours_wo_pretrain, ours_wo_fusion]
+    texture_sort_sensor: [ours]
 export: {use_ema: true}
 # the LeRobot v3.0 export of each task's dataset (docs/lerobot.md)
 export_lerobot: {robot_type: ocra_object_centric, scene_cloud: false}

@@ -47,13 +47,17 @@ tables:
       - {task: texture_sort, row: ours_wo_tactile, variant: ours_wo_tactile, metrics: metrics/evaluate/texture_sort.json, paper: 0.30}
 
   - key: table_3
-    title: "Table III: tactile ablations on Texture Sort"
+    title: "Table III: tactile ablations on Texture Sort (and, beyond the paper, Weight Sort)"
     columns: [success, process_failure, outcome_failure]
     claim: {text: "Ours ahead of both ablations", better: ours, worse: [ours_wo_pretrain, ours_wo_fusion]}
     rows:
       - {task: texture_sort, row: ours, variant: ours, metrics: metrics/evaluate/texture_sort.json, paper: 0.90}
       - {task: texture_sort, row: ours_wo_pretrain, variant: ours_wo_pretrain, metrics: metrics/evaluate/texture_sort.json, paper: 0.30}
       - {task: texture_sort, row: ours_wo_fusion, variant: ours_wo_fusion, metrics: metrics/evaluate/texture_sort.json, paper: 0.30}
+      # beyond the paper's table: the same two ablations on Weight Sort (our issue asks for both tasks)
+      - {task: weight_sort, row: ours, variant: ours, metrics: metrics/evaluate/weight_sort.json, paper: null}
+      - {task: weight_sort, row: ours_wo_pretrain, variant: ours_wo_pretrain, metrics: metrics/evaluate/weight_sort.json, paper: null}
+      - {task: weight_sort, row: ours_wo_fusion, variant: ours_wo_fusion, metrics: metrics/evaluate/weight_sort.json, paper: null}
 
   - key: view_generalisation
     title: "View generalisation: Stack, one camera replaced at test time by a novel view"
@@ -91,6 +95,15 @@ tables:
                     {what: "cup cloud chamfer to the true surface (mm)", metrics: metrics/clouds/stack_single_view.json,
                      key: chamfer_mm}]}
       - {task: texture_sort, row: default_depth, variant: ours, title: "Ours, default depth",
-         metrics: metrics/evaluate/texture_sort.json, paper: 0.90}
+         metrics: metrics/evaluate/texture_sort.json, paper: 0.90,
+         evidence: [{what: "depth error on the front prism (mm, median)", metrics: metrics/depth/texture_sort.json,
+                     key: object_median_abs_err_mm},
+                    {what: "prism cloud chamfer to the true surface (mm)", metrics: metrics/clouds/texture_sort.json,
+                     key: chamfer_mm}]}
       - {task: texture_sort, row: sensor_depth, variant: ours, title: "Ours, bi-view sensor depth",
-         metrics: metrics/paper/depth_texture_sort_sensor_bi_view.json, depth_backend: sensor (bi-view), paper: 0.50}
+         metrics: metrics/evaluate/texture_sort_sensor.json,
+         depth_backend: "sensor, both views (tasks.texture_sort_sensor)", paper: 0.50,
+         evidence: [{what: "depth error on the front prism (mm, median)", metrics: metrics/depth/texture_sort_sensor.json,
+                     key: object_median_abs_err_mm},
+                    {what: "prism cloud chamfer to the true surface (mm)", metrics: metrics/clouds/texture_sort_sensor.json,
+                     key: chamfer_mm}]}

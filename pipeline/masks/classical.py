@@ -140,8 +140,6 @@ LOOKALIKE_AREA = 0.3  # a blob this fraction of the largest may be the one a pla
 HOME_MARGIN_PX = 2  # a context look-alike keeps to its frame-0 mask grown by this (claim_lookalikes)
 
 
-
-
 def _on_border(mask: np.ndarray) -> bool:
     return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
 

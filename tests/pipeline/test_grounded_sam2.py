@@ -28,7 +28,6 @@ H, W, T = 48, 64, 4
 WORDS = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]", ".", "red", "cup", "brown", "box"]
 
 
-
 def make_rig(width: int, height: int) -> Rig:
     """Two cameras 20 cm apart (the geometry does not matter to masks)."""
     cams = {}
@@ -37,6 +36,7 @@ def make_rig(width: int, height: int) -> Rig:
         T[0, 3] = -0.1 + 0.2 * i
         cams[name] = PinholeCamera.from_fovy(50.0, width, height, T_world_cam=T)
     return Rig(cameras=cams)
+
 
 def _tiny_gdino(folder: Path) -> None:
     from transformers import BertTokenizerFast, GroundingDinoConfig, GroundingDinoForObjectDetection
@@ -139,3 +139,28 @@ def test_missing_model_folders_say_which_param_and_what_to_put_there(model_folde
         gdino_model=str(model_folders[0]), sam2_model=str(tmp_path / "nowhere")))
     with pytest.raises(MaskError, match=r"masks\.grounded_sam2\.sam2_model .*sam2"):
         make_segmenter(params)
+
+
+def _pixel_boxes(pred: np.ndarray) -> np.ndarray:
+    """(queries, 4) cx, cy, w, h in 0..1 to x0, y0, x1, y1 pixels, clipped to the image."""
+    cx, cy, w, h = pred.T
+    boxes = np.stack([(cx - w / 2) * W, (cy - h / 2) * H, (cx + w / 2) * W, (cy + h / 2) * H], axis=1)
+    return np.clip(boxes, 0, [W - 1, H - 1, W - 1, H - 1])
+
+
+@pytest.mark.parametrize("place, axis, pick", [("left", 0, np.argmin), ("right", 0, np.argmax),
+                                               ("back", 1, np.argmin), ("front", 1, np.argmax)])
+def test_a_place_word_picks_the_box_at_its_place(model_folders, place, axis, pick):
+    """Look-alikes: with thresholds 0 every query takes the phrase, so a place word must pick the
+    query box furthest that way (image columns for left/right, rows for back/front), not the
+    best-scoring one."""
+    seg = make_segmenter(_params(model_folders))
+    predicted = []
+    hook = seg.detector.register_forward_hook(lambda m, i, out: predicted.append(out.pred_boxes[0].numpy().copy()))
+    image = _frames()["cam0"][0]
+    try:
+        (placed, _), = seg.detect(image, [f"{place} red cup"])
+    finally:
+        hook.remove()
+    expected = int(pick(predicted[0][:, axis]))
+    assert np.allclose(placed, _pixel_boxes(predicted[0])[expected], atol=1e-4)

@@ -84,7 +84,8 @@ def test_the_shipped_reference_holds_only_the_numbers_our_issues_give():
         ("view_generalisation", "stack", "ours_novel_view_sensor"): 1.0,
         ("depth", "stack", "sensor_depth"): 0.6, ("depth", "texture_sort", "sensor_depth"): 0.5,
         ("depth", "texture_sort", "default_depth"): 0.9}
-    assert len(numbers) == 12 + 6 + 3 + 2 + 4  # every other cell is there, as null
+    # Table III: Texture Sort and, beyond the paper, Weight Sort (null); every other cell is there, as null
+    assert len(numbers) == 12 + 6 + 3 + 3 + 2 + 4
     view = next(t for t in ref.tables if t.key == "view_generalisation").rows[0]
     assert view.paper_trials == 10 and view.metrics == "metrics/paper/view_generalisation.json"
     assert view.trials == "reports/paper/view_generalisation/stack/ours/trials.json"
