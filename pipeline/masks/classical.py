@@ -288,24 +288,11 @@ def track_all(cands: list[np.ndarray | None], p: ClassicalParams, places: list[s
     return [None if masks[k] is None else (masks[k], lost[k]) for k in range(len(cands))]
 
 
-def track(cands: np.ndarray, p: ClassicalParams, place: str | None = None) -> tuple[np.ndarray, list[int]] | None:
-    """Follow one object through a view (``place``: its prompt's place word). Returns (T, H, W)
-    masks and the lost frames, or None when frame 0 has no candidate at all (the caller names
-    episode, view and prompt)."""
-    tracker = ObjectTracker(p, place)
-    first = tracker.acquire(cands[0])
-    if first is None:
-        return None
-    masks = np.zeros(cands.shape, dtype=bool)
-    masks[0] = first
-    lost: list[int] = []
-    for t in range(1, len(cands)):
-        mask = tracker.step(cands[t])
-        if mask is None:
-            lost.append(t)
-        else:
-            masks[t] = mask
-    return masks, lost
+def track(cands: np.ndarray, p: ClassicalParams) -> tuple[np.ndarray, list[int]] | None:
+    """Follow one object through a view (``track_all`` for one). Returns (T, H, W) masks and
+    the lost frames, or None when frame 0 has no candidate at all (the caller names episode,
+    view and prompt)."""
+    return track_all([cands], p, [None], [])[0]
 
 
 class ClassicalSegmenter:
