@@ -45,6 +45,21 @@ tasks:
     release: hold          # a tool task: the broom stays in hand, the trial ends with the motion
     # the 2-3 px wide handle: the shared 1 px mask erosion strips it, leaving the head bar alone
     params: {clouds.mask_erode_px: 0}
+  scoop:
+    source: sim
+    episodes: 40
+    seed: 5000
+    prompts: {manipulated: brown scoop, context: [red ball, white plate]}
+    # none, chosen on val: the registered rotation labels are 7-8 deg off the truth (median over
+    # episodes, mostly about z: the flat base leaves point-to-plane ICP free to turn in its plane);
+    # registered gave 0 of 10 val trials on 16 demonstrations, the scoop swung about (docs/status.md)
+    rotation: none
+    # on the handle as Sweep's broom (the same handle height: the palm clears its top)
+    grasp: {approach: top, centre: top, top_band_m: 0.03, below_top_m: 0.05, pregrasp_m: 0.10,
+            min_height_m: 0.08, offset_m: [0, 0, 0], yaw_deg: 0}
+    release: hold          # a tool task: the scoop stays in hand, the trial ends with the motion
+    # the 2 mm walls and the 12 mm handle: no mask erosion, as Sweep's handle
+    params: {clouds.mask_erode_px: 0}
   fragile_cup:
     source: sim
     episodes: 16
@@ -381,6 +396,7 @@ train:
     stack: [ours, dp_rgb, dp_wo_oc]
     weight_sort: [ours, ours_wo_tactile, ours_wo_pretrain, ours_wo_fusion]
     sweep: [ours, dp_rgb, dp_wo_oc]
+    scoop: [ours, dp_rgb, dp_wo_oc]
     fragile_cup: [ours, ours_wo_tactile]
     stack_single_view: [ours]
     texture_sort: [ours, ours_wo_tactile, ours_wo_pretrain, ours_wo_fusion]

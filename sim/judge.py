@@ -75,11 +75,16 @@ class Trial:
 
 
 def footprint_local(scene, poses: np.ndarray, target: str) -> tuple[np.ndarray, np.ndarray]:
-    """The manipulated object's centre in the target's frame, and the target's half extents."""
+    """The manipulated object's centre in the target's frame, and the target's half extents (a
+    round target, e.g. Scoop's ball: its bounding box's)."""
     k_t = [o.name for o in scene.objects].index(target)
     T_obj, T_tgt = poses[0], poses[k_t]
     local = T_tgt[:3, :3].T @ (T_obj[:3, 3] - T_tgt[:3, 3])
-    return local, np.asarray(scene.objects[k_t].shape["half_extents"])
+    shape = scene.objects[k_t].shape
+    if "half_extents" in shape:
+        return local, np.asarray(shape["half_extents"])
+    r = float(shape["radius"])
+    return local, np.array([r, r, float(shape.get("half_height", r))])
 
 
 def over_target(scene, poses: np.ndarray, margin_m: float = 0.0) -> bool:

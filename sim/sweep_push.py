@@ -65,6 +65,7 @@ class SweepPush(PickCarryPlace):
     head_centre = np.zeros(3)
     head_corners = np.zeros((1, 3))
     face_depth = 0.0
+    closing_axis_yaw = math.pi / 2  # the fingers close along the tool's y (its head's normal)
 
     def _draw_style(self, rng, cfg, duration) -> SweepStyle:
         base = draw_style(rng, cfg, duration, nominal=NOMINAL)
@@ -82,9 +83,9 @@ class SweepPush(PickCarryPlace):
         t0, t1 = self.t_start[name], self.t_start[name] + s.durations.get(name, 1e-3)
         p_now, yaw_now = self._last_cmd
         if name == "approach":
-            # across the head: the closing axis along the head's normal (the tool's y)
+            # the closing axis at closing_axis_yaw from the tool's x (the broom: its head's normal)
             tool_yaw = yaw_of(data.xquat[self._cup_body])
-            yaw = wrap_near_zero(tool_yaw + math.pi / 2 + 0.15 * s.yaw_grasp)
+            yaw = wrap_near_zero(tool_yaw + self.closing_axis_yaw + 0.15 * s.yaw_grasp)
             self.grasp = self._cup_pos(data) + np.array([s.aim_xy[0], s.aim_xy[1], s.grasp_dz])
             pre = self.grasp + np.array([0, 0, s.approach_height])
             self._segs[name] = Segment(t0, t1, p_now, pre, yaw_now, yaw, arc=s.arc_height)
