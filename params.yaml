@@ -50,9 +50,10 @@ tasks:
     episodes: 40
     seed: 5000
     prompts: {manipulated: brown scoop, context: [red ball, white plate]}
-    # none, chosen on val: the registered rotation labels are 7-8 deg off the truth (median over
-    # episodes, mostly about z: the flat base leaves point-to-plane ICP free to turn in its plane);
-    # registered gave 0 of 10 val trials on 16 demonstrations, the scoop swung about (docs/status.md)
+    # none: the registered rotation labels are 7-8 deg off the truth (median over episodes,
+    # mostly about z: the flat base leaves point-to-plane ICP free to turn in its plane). On val
+    # with 16 demonstrations registered and none both gave 0 of 10 (registered swung the scoop
+    # about); the 40-demonstration default was tried with none only, 1 of 10 (docs/status.md)
     rotation: none
     # on the handle as Sweep's broom (the same handle height: the palm clears its top)
     grasp: {approach: top, centre: top, top_band_m: 0.03, below_top_m: 0.05, pregrasp_m: 0.10,

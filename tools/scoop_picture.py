@@ -1,6 +1,6 @@
-"""Picture of one Scoop demonstration for docs/images: cam0 at four moments (standing, on the
-plate behind the ball, at the rim, lifted) and, from the truth, the ball's height above the
-plate and whether it is in the bowl, beside the bowl's tip.
+"""Picture of one Scoop demonstration for docs/images: cam0 at four moments (standing, behind
+the ball half a second before it enters the bowl, the ball on the base, lifted) and, from the
+truth, the ball's height above the plate and whether it is in the bowl, beside the bowl's tip.
 
     python tools/scoop_picture.py --episode 0 --out docs/images/scoop_episode.png   # after dvc repro
 """
@@ -20,7 +20,6 @@ import numpy as np  # noqa: E402
 from pipeline.formats import TRUTH_DIR, TRUTH_FILE, episode_id  # noqa: E402
 from pipeline.store import atomic_path, read_zarr  # noqa: E402
 from pipeline.video import read_video  # noqa: E402
-from sim.scenes import SceneObject  # noqa: E402
 from sim.tasks import scoop  # noqa: E402
 
 
@@ -36,22 +35,16 @@ def main() -> None:
     arrays, _ = read_zarr(ep / TRUTH_DIR / TRUTH_FILE, ["object_poses"])
     poses = arrays["object_poses"]
     fps = meta["fps"]
-    plate = SceneObject("white plate", "plate", 3, "context", {"type": "cylinder", "radius": scoop.PLATE_RADIUS,
-                        "half_height": scoop.PLATE_HALF_HEIGHT}, 0.0, (0, 0, 0), 0.0)
-
-    class _Scene:  # what ball_state reads: the plate's shape
-        objects = [None, None, plate]
-
-    state = np.array([scoop.ball_state(_Scene, p) for p in poses], dtype=object)
-    height, inside = state[:, 0].astype(float), state[:, 1].astype(bool)
+    # the ball's bottom above the plate's top, and whether it lies in the bowl (the judge's figures)
+    plate_top = poses[0, 2, 2, 3] + scoop.PLATE_HALF_HEIGHT
+    height = poses[:, 1, 2, 3] - scoop.BALL_RADIUS - plate_top
+    inside = np.array([scoop.ball_in_bowl(p[0], p[1][:3, 3]) for p in poses])
     tip = np.degrees(np.arcsin(np.clip(poses[:, 0, 2, 1], -1, 1)))  # the bowl's open side (body +y), up
     t = np.arange(len(poses)) / fps
-    lifted = np.flatnonzero(inside & (height > scoop.LIFT_MIN_M))
-    on_plate = int(np.argmin(np.abs(poses[:, 0, 2, 3] - (poses[0, 0, 2, 3] + 2 * scoop.PLATE_HALF_HEIGHT))
-                             + 10 * (t < 1.5)))
     first_in = int(np.flatnonzero(inside)[0]) if inside.any() else len(t) // 2
-    moments = [(0, "standing"), (on_plate, "on the plate"), (first_in, "the ball on the base"),
-               (int(lifted[-1]) if len(lifted) else len(t) - 1, "lifted")]
+    lifted = np.flatnonzero(inside & (height > scoop.LIFT_MIN_M))
+    moments = [(0, "standing"), (max(first_in - int(fps) // 2, 0), "behind the ball"),
+               (first_in, "the ball on the base"), (int(lifted[-1]) if len(lifted) else len(t) - 1, "lifted")]
     fig = plt.figure(figsize=(13, 5.6))
     for k, (i, title) in enumerate(moments):
         a = fig.add_subplot(2, 4, k + 1)
