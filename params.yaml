@@ -61,6 +61,27 @@ tasks:
     release: hold          # a tool task: the scoop stays in hand, the trial ends with the motion
     # the 2 mm walls and the 12 mm handle: no mask erosion, as Sweep's handle
     params: {clouds.mask_erode_px: 0}
+  pour:
+    source: sim
+    episodes: 24
+    seed: 6000
+    prompts: {manipulated: brown teapot, context: [red cup]}
+    # registered: the pour is a 80-100 deg tilt; rotation is the task (the pot is one-sided)
+    rotation: registered
+    # on the handle as the broom's and the scoop's: its top 12 mm give the xy (it stands 53 mm
+    # over the rim; the spout's sides 20 mm), 40 mm under its top; yaw 90: the fingers close
+    # along y, across the pot's handle-to-spout line (the pot pours along x, across the view)
+    grasp: {approach: top, centre: top, top_band_m: 0.012, below_top_m: 0.04, pregrasp_m: 0.10,
+            min_height_m: 0.05, offset_m: [0, 0, 0], yaw_deg: 90}
+    release: hold          # the robot keeps the pot: the trial ends with the motion
+    # the 14 mm handle and 4 mm walls: no mask erosion, as the other tools. The labels are the
+    # registered (frame-to-model) track itself: on the 24 demonstrations its turn is 4.2 deg off
+    # the truth (median over episodes, max 9.4) and a body point 3.8 mm (max 9.1); the shared
+    # cleaning bridged 179 steps of the 80-100 deg tilt as faults (18.0 deg off, max 44), the
+    # centroid anchor moved the body point 17-19 mm (the visible part changes as the pot turns),
+    # and the 5-step average across a registration's flip and back left one episode 65 deg off
+    params: {clouds.mask_erode_px: 0, dataset.max_step_rotation_deg: 180.0, dataset.anchor_window: 0,
+             dataset.smooth_steps: 1}
   fragile_cup:
     source: sim
     episodes: 16
@@ -398,6 +419,7 @@ train:
     weight_sort: [ours, ours_wo_tactile, ours_wo_pretrain, ours_wo_fusion]
     sweep: [ours, dp_rgb, dp_wo_oc]
     scoop: [ours, dp_rgb, dp_wo_oc]
+    pour: [ours, dp_rgb, dp_wo_oc]
     fragile_cup: [ours, ours_wo_tactile]
     stack_single_view: [ours]
     texture_sort: [ours, ours_wo_tactile, ours_wo_pretrain, ours_wo_fusion]

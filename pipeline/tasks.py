@@ -22,8 +22,9 @@ module in sim/tasks/ named by `world` (default: the task's own name).
         params: {clouds.mask_erode_px: 0}  # this task's perception params, dotted keys (optional)
         cameras: [cam0]                    # the rig cameras its perception reads (optional; default all)
 
-`params` sets perception params for one task only (``PERCEPTION_SECTIONS``), as `dvc exp run -S`
-names them: what a thin tool's clouds need, say, without re-running every other task's chain
+`params` sets perception and dataset params for one task only (``TASK_PARAM_SECTIONS``), as `dvc
+exp run -S` names them: what a thin tool's clouds need, say, or a turning tool's label
+cleaning, without re-running every other task's chain
 (a key in the shared section re-hashes every task's episodes). The stages and the runner's online
 perception read a section through ``task_section``.
 
@@ -57,9 +58,10 @@ GRASP_CENTRES = ("fit", "top")
 # policy_force: release only when the policy's force stays low (no tactile support check);
 # hold: never release (a tool task: the trial completes when the motion ends).
 RELEASE_RULES = ("set_down", "policy_force", "hold")
-# the sections a task's `params` may set (the per-episode perception chain and the runner's
-# online perception read them; simulation and training read theirs whole)
-PERCEPTION_SECTIONS = ("depth", "masks", "clouds", "trajectories")
+# the sections a task's `params` may set: the per-episode perception chain and the runner's
+# online perception read them, and the dataset its labels' cleaning (a tool that turns needs
+# other cleaning than a cup carried upright); simulation and training read theirs whole
+TASK_PARAM_SECTIONS = ("depth", "masks", "clouds", "trajectories", "dataset")
 
 
 @dataclass(frozen=True)
@@ -135,9 +137,9 @@ class TaskSpec:
         if not 0 < self.heading_period_deg <= 360:
             raise ValueError(f"heading_period_deg must be in (0, 360], got {self.heading_period_deg}")
         for key in self.params:
-            if str(key).split(".")[0] not in PERCEPTION_SECTIONS or "." not in str(key):
-                raise ValueError(f"params: {key!r} is not a dotted key of a perception section "
-                                 f"({', '.join(PERCEPTION_SECTIONS)}), e.g. 'clouds.mask_erode_px'")
+            if str(key).split(".")[0] not in TASK_PARAM_SECTIONS or "." not in str(key):
+                raise ValueError(f"params: {key!r} is not a dotted key of a section a task may set "
+                                 f"({', '.join(TASK_PARAM_SECTIONS)}), e.g. 'clouds.mask_erode_px'")
         if isinstance(self.picks, bool) or not isinstance(self.picks, int) or self.picks < 1:
             raise ValueError(f"picks must be a whole number >= 1, got {self.picks!r}")
         if self.episodes <= 0:

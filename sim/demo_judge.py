@@ -29,8 +29,9 @@ from sim.trial_recorder import TrialRecorder
 
 
 def judge_demonstration(task: str, index: int, seed: int, cfg: SimConfig | None = None,
-                        world: str | None = None) -> dict[str, Any]:
-    """The world's judge on demonstration ``index`` (seed ``seed``), plus its ``seed``."""
+                        world: str | None = None, keep_log: bool = False) -> dict[str, Any]:
+    """The world's judge on demonstration ``index`` (seed ``seed``), plus its ``seed``
+    (``keep_log``: and the world's own series, ``log_extra``, e.g. Pour's water per frame)."""
     cfg = cfg or SimConfig()
     w = world_for(task, world=world)
     scene, model, data, rngs = _build(task, index, seed, cfg, "demonstrator", w)
@@ -62,7 +63,8 @@ def judge_demonstration(task: str, index: int, seed: int, cfg: SimConfig | None 
     held = bool(np.any(pad_obj == 0))
     trial = Trial(scene=scene, final_poses=recorder.object_poses(data), log=recorder.log, stop_reason=None,
                   completed=True, released=not held, still_held=held, movable_context=w.movable_context)
-    return {"seed": int(seed), **w.judge(trial)}
+    out = {"seed": int(seed), **w.judge(trial)}
+    return {**out, "log_extra": recorder.log.extra} if keep_log else out
 
 
 def summary(results: list[dict[str, Any]]) -> dict[str, Any]:

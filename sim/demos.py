@@ -299,7 +299,7 @@ def generate_episode(task: str, index: int, seed: int, out_task_dir: str | os.Pa
     active_hooks = [h() for h in hooks]
     rec = _record(ctx, demo, pads, active_hooks, rngs)
 
-    result = w.outcome(scene, rec.obj_poses[-1])
+    result = w.outcome(scene, rec.obj_poses[-1], state=(model, data))
     extra = dict(scene.extra)
     extra["demo_success"] = bool(result["success"])
     truth_attrs = {

@@ -7,7 +7,8 @@ robot released the object) but ends wrong (tipped, off the target, on the wrong 
 
 ``TrialLog`` is what the simulated robot world records every control step (sim/robot_env.py);
 ``Trial`` is everything a judge sees once the trial ends. ``resting_on`` checks the end pose of
-a pick-and-place; ``judge_pick_place`` is the judge Stack and Weight Sort use.
+a pick-and-place; ``judge_pick_place`` is the judge Stack and Weight Sort use;
+``tool_start_failure`` the first rules of the hand-held tools' judges (Scoop, Pour).
 
 Rules of ``judge_pick_place``, in order:
 
@@ -124,6 +125,20 @@ def process_failure(trial: Trial, moved_m: float) -> str | None:
         return f"collision (gripper force {lg.collision_n:.0f} N, context moved {moved_m * 1000:.0f} mm)"
     if lg.dropped_above_m > DROP_HEIGHT_M:
         return f"drop: the object fell from {lg.dropped_above_m * 100:.0f} cm during the carry"
+    return None
+
+
+def tool_start_failure(trial: Trial, tool: str) -> str | None:
+    """The reason a hand-held tool's trial (Scoop, Pour) never got going: a safety stop, a
+    collision (the gripper's non-pad parts pressing an object), or ``tool`` never carried; else
+    None."""
+    lg = trial.log
+    if trial.stop_reason:
+        return f"safety stop: {trial.stop_reason}"
+    if lg.collision_n > COLLISION_N:
+        return f"collision (gripper force {lg.collision_n:.0f} N)"
+    if not lg.carried:
+        return f"stall: the {tool} was never picked up"
     return None
 
 

@@ -101,4 +101,4 @@ class TrialRecorder:
             lg.held_then_free_above_m = max(lg.held_then_free_above_m, lift)
             if lg.carried and not over_target(self.scene, poses, DROP_MARGIN_M):
                 lg.dropped_above_m = max(lg.dropped_above_m, lift)
-        self.world.observe(lg, self.scene, poses, t)
+        self.world.observe(lg, self.scene, poses, t, state=(self.model, data))

@@ -16,9 +16,9 @@ from pathlib import Path
 import typer
 
 from pipeline import store
-from pipeline.config import ParamsError, load_section
+from pipeline.config import ParamsError
 from pipeline.formats import FormatError, list_episodes
-from pipeline.tasks import dataset_path, metrics_path, raw_dir, stage_dir, task_spec
+from pipeline.tasks import dataset_path, metrics_path, raw_dir, stage_dir, task_section, task_spec
 
 STAGE = "dataset"
 
@@ -29,7 +29,7 @@ def run(task: str, raw: Path, clouds: Path, trajectories: Path, tactile_forces: 
     rotation mode is the task's spec's (``rotation``, else params.yaml's tasks.<task>.rotation)."""
     from ocra_train.dataset import build_dataset, episode_sources
 
-    params = params if params is not None else load_section(STAGE)
+    params = params if params is not None else task_section(STAGE, task)  # with the task's `params`
     rotation = rotation if rotation is not None else task_spec(task).rotation
     # a yaw label's period (the object's own symmetry) is named beside it; the other modes have none
     period = {}

@@ -20,7 +20,9 @@ A world module defines (see sim/tasks/stack.py, and docs/own-task.md for a walk-
 and optionally
     def outcome(scene, object_poses) -> dict
                                 whether the final poses fulfil the task ({"success": bool, ...});
-                                default sim.judge.resting_on (the object upright on its target)
+                                default sim.judge.resting_on (the object upright on its target);
+                                with a ``state`` parameter it is also given (model, data): what
+                                is not a scene object (sim/tasks/pour.py: the water)
     def episode_variant(n) -> str | None
                                 the scene variant of episode n / trial seed n (default None)
     def trial_variant(n) -> str | None
@@ -33,7 +35,8 @@ and optionally
     def observe(log: sim.judge.TrialLog, scene, object_poses, t) -> None
                                 called at every recorded step (sim/trial_recorder.py) to add the
                                 world's own series to ``log.extra`` for its judge (sweep: the
-                                broom head's height and progress)
+                                broom head's height and progress); a ``state`` parameter gets
+                                (model, data), as for ``outcome``
     ASSETS: str                 extra MJCF <asset> entries (textures, materials) the scene uses
     CRUSH_N: float              the manipulated object is fragile: the recorder watches the grip
                                 every physics step (sim/trial_recorder.py) and the world's judge
@@ -43,6 +46,7 @@ and optionally
 from __future__ import annotations
 
 import importlib
+import inspect
 import pkgutil
 from dataclasses import dataclass
 from functools import lru_cache
@@ -73,17 +77,22 @@ class World:
     def judge(self, trial) -> dict[str, Any]:
         return self.module.judge(trial)
 
-    def outcome(self, scene, object_poses) -> dict[str, Any]:
+    def outcome(self, scene, object_poses, state=None) -> dict[str, Any]:
+        """``state``: (model, data) of the finished episode, for a world whose outcome asks for it."""
         fn = getattr(self.module, "outcome", None)
         if fn is None:
             from sim.judge import resting_on
 
             return resting_on(scene, object_poses)
-        return fn(scene, object_poses)
+        return fn(scene, object_poses, state=state) if _takes_state(fn) else fn(scene, object_poses)
 
-    def observe(self, log, scene, object_poses, t: float) -> None:
+    def observe(self, log, scene, object_poses, t: float, state=None) -> None:
         fn = getattr(self.module, "observe", None)
-        if fn is not None:
+        if fn is None:
+            return
+        if _takes_state(fn):
+            fn(log, scene, object_poses, t, state=state)
+        else:
             fn(log, scene, object_poses, t)
 
     def episode_variant(self, n: int) -> str | None:
@@ -96,6 +105,12 @@ class World:
 
     def demonstrator(self, *args, **kwargs):
         return self.module.demonstrator(*args, **kwargs)
+
+
+@lru_cache(maxsize=None)
+def _takes_state(fn) -> bool:
+    """Whether a world's ``outcome`` or ``observe`` asks for the simulator state."""
+    return "state" in inspect.signature(fn).parameters
 
 
 def known_worlds() -> list[str]:

@@ -38,7 +38,7 @@ import numpy as np
 
 from pipeline.formats import Prompts
 from sim.clutter import Occupancy, _f, in_view, sight_keepout, yaw_quat
-from sim.judge import COLLISION_N, DROP_HEIGHT_M, Trial
+from sim.judge import DROP_HEIGHT_M, Trial, tool_start_failure
 from sim.scenes import Layout, SceneObject
 from sim.scoop_lift import ScoopLift
 
@@ -265,12 +265,9 @@ def judge(trial: Trial) -> dict:
     def out(outcome: str, reason: str) -> dict:
         return {"outcome": outcome, "reason": reason, **info}
 
-    if trial.stop_reason:
-        return out("process_failure", f"safety stop: {trial.stop_reason}")
-    if lg.collision_n > COLLISION_N:
-        return out("process_failure", f"collision (gripper force {lg.collision_n:.0f} N)")
-    if not lg.carried:
-        return out("process_failure", "stall: the scoop was never picked up")
+    start = tool_start_failure(trial, "scoop")
+    if start:
+        return out("process_failure", start)
     if not trial.still_held or lg.held_then_free_above_m > DROP_HEIGHT_M:
         return out("process_failure", "drop: the scoop left the hand")
     if off_plate:

@@ -1,5 +1,6 @@
-"""A task's own perception params (tasks.<task>.params): dotted keys of a perception section,
-applied to that task's stages and its online perception only, and validated with a clear error."""
+"""A task's own params (tasks.<task>.params): dotted keys of a perception section or the
+dataset's, applied to that task's stages and its online perception only, and validated with a
+clear error."""
 
 from __future__ import annotations
 
@@ -34,8 +35,21 @@ def test_a_tasks_params_set_its_section_and_no_other_tasks(tmp_path):
     assert task_spec("sweep", path).overrides("clouds") == {"clouds.mask_erode_px": 0}
 
 
-@pytest.mark.parametrize("key, why", [("simulate.fps", "not a dotted key of a perception section"),
-                                      ("mask_erode_px", "not a dotted key of a perception section")])
+def test_a_tasks_dataset_params_set_its_label_cleaning_only(tmp_path):
+    """A turning tool's labels (Pour: the registered track uncleaned) without touching another
+    task's dataset."""
+    from pipeline.tasks import task_section
+
+    path = _params(tmp_path, params={"dataset.smooth_steps": 1, "dataset.anchor_window": 0})
+    mine, other = task_section("dataset", "sweep", path), task_section("dataset", "stack", path)
+    assert (mine.smooth_steps, mine.anchor_window) == (1, 0)
+    assert (other.smooth_steps, other.anchor_window) != (1, 0)
+    assert mine.n_points == other.n_points
+
+
+@pytest.mark.parametrize("key, why", [("simulate.fps", "not a dotted key of a section a task may set"),
+                                      ("train.steps", "not a dotted key of a section a task may set"),
+                                      ("mask_erode_px", "not a dotted key of a section a task may set")])
 def test_a_key_outside_perception_is_refused_naming_it(tmp_path, key, why):
     from pipeline.tasks import task_spec
 
@@ -93,7 +107,7 @@ def test_make_demo_runs_the_demo_tasks_and_the_shared_stages_only(tmp_path):
     params["demo"] = {"tasks": ["stack", "weight_sort"]}
     path.write_text(yaml.safe_dump(params, sort_keys=False))
     assert {"weight_separation", "evaluate@weight_sort"} <= set(demo_targets(ROOT / "dvc.yaml", path))
-    params["demo"] = {"tasks": ["stack", "pour"]}
+    params["demo"] = {"tasks": ["stack", "juggle"]}
     path.write_text(yaml.safe_dump(params, sort_keys=False))
-    with pytest.raises(ParamsError, match=r"demo.tasks names \['pour'\], which tasks does not define"):
+    with pytest.raises(ParamsError, match=r"demo.tasks names \['juggle'\], which tasks does not define"):
         demo_targets(ROOT / "dvc.yaml", path)
