@@ -5,7 +5,8 @@ Motion = a chain of minimum-jerk segments (Flash & Hogan 1985: the smooth bell-s
 velocity of human point-to-point reaching), ``Segment``, plus a physiological tremor
 (``tremor_signal``: band-limited noise, ~1 mm RMS: a slow drift below 2 Hz plus an 8-12 Hz
 component) added to the hand's position; hand orientations are a yaw plus small wrist tilts
-(``hand_quat``).
+(``hand_quat``). A tool script tips the commanded hand about a point of the tool with
+``turn_mocap_about`` (the scoop's back edge, the teapot's spout).
 
 A script (``DemoScript``) drives the gripper of a scene through a mocap body the gripper's free
 body is welded to: ``reset(data)`` once, then ``apply(t, data)`` before every physics step. It
@@ -63,6 +64,30 @@ def quat_to_mat(q: np.ndarray) -> np.ndarray:
 def yaw_of(q: np.ndarray) -> float:
     R = quat_to_mat(q)
     return math.atan2(R[1, 0], R[0, 0])
+
+
+def wrap_pi(angle: float) -> float:
+    """``angle`` in [-pi, pi)."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    """The rotation matrix of ``angle`` about the unit ``axis``."""
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
+
+
+def turn_mocap_about(data: mujoco.MjData, mocap: int, pivot_in_hand: np.ndarray, R_turn: np.ndarray) -> None:
+    """Turn the mocap body's commanded pose by ``R_turn`` (world axes) about the point
+    ``pivot_in_hand`` (in the mocap body's frame): a hand tipping a tool about its edge or tip."""
+    R = quat_to_mat(data.mocap_quat[mocap])
+    pos = data.mocap_pos[mocap].copy()
+    pivot = pos + R @ pivot_in_hand
+    data.mocap_pos[mocap] = pivot + R_turn @ (pos - pivot)
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, (R_turn @ R).ravel())
+    data.mocap_quat[mocap] = q
 
 
 def tremor_signal(rng: np.random.Generator, n: int, dt: float, rms_m: float) -> np.ndarray:

@@ -21,12 +21,10 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 
-from sim.demonstrator import Segment, hand_quat, min_jerk, quat_to_mat, yaw_of
+from sim.demonstrator import Segment, axis_angle, hand_quat, min_jerk, quat_to_mat, turn_mocap_about, wrap_pi, yaw_of
 from sim.pick_carry_place import PickCarryPlace, Style, draw_style
-from sim.scoop_lift import axis_angle, wrap_pi
 from sim.sweep_push import wrap_near_zero
 
 NOMINAL = {
@@ -157,11 +155,5 @@ class PourTilt(PickCarryPlace):
             # as it tips, the tip comes down towards the target's top (the body swings up over it)
             self._dip = max(float(tip[2]) - self.support_top - self._dip_to, 0.0)
         angle, dipped = self._tilt_angle(t)
-        R_p = axis_angle(self._axis, angle)
-        R = quat_to_mat(data.mocap_quat[self._mocap])
-        pos = data.mocap_pos[self._mocap].copy()
-        pivot = pos + R @ self._pivot
-        data.mocap_pos[self._mocap] = pivot + R_p @ (pos - pivot) - np.array([0.0, 0.0, self._dip * dipped])
-        q = np.zeros(4)
-        mujoco.mju_mat2Quat(q, (R_p @ R).ravel())
-        data.mocap_quat[self._mocap] = q
+        turn_mocap_about(data, self._mocap, self._pivot, axis_angle(self._axis, angle))
+        data.mocap_pos[self._mocap] -= np.array([0.0, 0.0, self._dip * dipped])

@@ -22,10 +22,9 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-import mujoco
 import numpy as np
 
-from sim.demonstrator import Segment, hand_quat, min_jerk, quat_to_mat
+from sim.demonstrator import Segment, axis_angle, hand_quat, min_jerk, quat_to_mat, turn_mocap_about, wrap_pi
 from sim.pick_carry_place import draw_style
 from sim.sweep_push import SweepPush, SweepStyle
 
@@ -37,11 +36,6 @@ NOMINAL = {
     "reach": 0.80, "lower": 0.45, "push": 0.90, "raise": 0.80, "present": 1.30,
 }
 ORDER = ["wait", *NOMINAL, "rest"]
-
-
-def wrap_pi(angle: float) -> float:
-    """``angle`` in [-pi, pi)."""
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 class ScoopLift(SweepPush):
@@ -158,17 +152,4 @@ class ScoopLift(SweepPush):
         angle = -self._pitch_back * float(min_jerk(min(max(2.0 * u, 0.0), 1.0)))
         d = self._direction()
         R_p = axis_angle(np.array([-d[1], d[0], 0.0]), angle)  # positive: the front goes down
-        R = quat_to_mat(data.mocap_quat[self._mocap])
-        pos = data.mocap_pos[self._mocap].copy()
-        pivot = pos + R @ self._pivot
-        data.mocap_pos[self._mocap] = pivot + R_p @ (pos - pivot)
-        q = np.zeros(4)
-        mujoco.mju_mat2Quat(q, (R_p @ R).ravel())
-        data.mocap_quat[self._mocap] = q
-
-
-def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
-    """The rotation matrix of ``angle`` about the unit ``axis``."""
-    k = np.asarray(axis, float) / np.linalg.norm(axis)
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
+        turn_mocap_about(data, self._mocap, self._pivot, R_p)
