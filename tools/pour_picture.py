@@ -7,34 +7,16 @@ tilt beside the water still in the pot and in the cup (the judge's counts, repla
 
 from __future__ import annotations
 
-import argparse
-import json
-from pathlib import Path
+import numpy as np
+from picture import episode_parser, moments_row, plt, read_raw_episode, save_png
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from pipeline.formats import TRUTH_DIR, TRUTH_FILE, episode_id  # noqa: E402
-from pipeline.store import atomic_path, read_zarr  # noqa: E402
-from pipeline.video import read_video  # noqa: E402
-from sim.demo_judge import judge_demonstration  # noqa: E402
-from sim.tasks import pour  # noqa: E402
+from sim.demo_judge import judge_demonstration
+from sim.tasks import pour
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--episode", type=int, default=1)
-    ap.add_argument("--raw", type=Path, default=Path("data/raw/pour"))
-    ap.add_argument("--out", type=Path, default=Path("docs/images/pour_episode.png"))
-    args = ap.parse_args()
-    ep = args.raw / "episodes" / episode_id(args.episode)
-    meta = json.loads((ep / "meta.json").read_text())
-    video = read_video(ep / "cam0.mp4")
-    arrays, _ = read_zarr(ep / TRUTH_DIR / TRUTH_FILE, ["object_poses"])
-    poses = arrays["object_poses"]
+    args = episode_parser(__doc__, "pour", 1, "docs/images/pour_episode.png").parse_args()
+    meta, video, poses = read_raw_episode(args.raw, args.episode)
     fps = meta["fps"]
     tilt = np.degrees(np.arccos(np.clip(poses[:, 0, 2, 2], -1, 1)))
     # the water is no scene object, so the truth has none of it: replay the episode's physics
@@ -48,11 +30,7 @@ def main() -> None:
     moments = [(0, "standing"), (over, "the spout over the cup"), (steepest, "the steepest tilt"),
                (len(t) - 1, "set back, let go")]
     fig = plt.figure(figsize=(13, 5.6))
-    for k, (i, title) in enumerate(moments):
-        a = fig.add_subplot(2, 4, k + 1)
-        a.imshow(video[i])
-        a.set_title(f"{title} ({t[i]:.1f} s)", fontsize=9)
-        a.axis("off")
+    moments_row(fig, video, moments, fps)
     a = fig.add_subplot(2, 1, 2)
     a.plot(t, tilt, "k-", lw=1.5, label="pot tilt (deg)")
     a.set_ylabel("tilt (deg)")
@@ -67,11 +45,7 @@ def main() -> None:
     a.legend(lines, [ln.get_label() for ln in lines], loc="center right", fontsize=8)
     fig.suptitle(f"Pour demonstration {args.episode} (seed {meta['seed']}): {judged['outcome']}, "
                  f"{judged['reason']}")
-    fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(args.out) as tmp_png:
-        fig.savefig(tmp_png, dpi=80, format="png")
-    print(args.out)
+    save_png(fig, args.out, dpi=80)
 
 
 if __name__ == "__main__":

@@ -7,33 +7,15 @@ truth, the ball's height above the plate and whether it is in the bowl, beside t
 
 from __future__ import annotations
 
-import argparse
-import json
-from pathlib import Path
+import numpy as np
+from picture import episode_parser, moments_row, plt, read_raw_episode, save_png
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from pipeline.formats import TRUTH_DIR, TRUTH_FILE, episode_id  # noqa: E402
-from pipeline.store import atomic_path, read_zarr  # noqa: E402
-from pipeline.video import read_video  # noqa: E402
-from sim.tasks import scoop  # noqa: E402
+from sim.tasks import scoop
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--episode", type=int, default=0)
-    ap.add_argument("--raw", type=Path, default=Path("data/raw/scoop"))
-    ap.add_argument("--out", type=Path, default=Path("docs/images/scoop_episode.png"))
-    args = ap.parse_args()
-    ep = args.raw / "episodes" / episode_id(args.episode)
-    meta = json.loads((ep / "meta.json").read_text())
-    video = read_video(ep / "cam0.mp4")
-    arrays, _ = read_zarr(ep / TRUTH_DIR / TRUTH_FILE, ["object_poses"])
-    poses = arrays["object_poses"]
+    args = episode_parser(__doc__, "scoop", 0, "docs/images/scoop_episode.png").parse_args()
+    meta, video, poses = read_raw_episode(args.raw, args.episode)
     fps = meta["fps"]
     # the ball's bottom above the plate's top, and whether it lies in the bowl (the judge's figures)
     plate_top = poses[0, 2, 2, 3] + scoop.PLATE_HALF_HEIGHT
@@ -46,11 +28,7 @@ def main() -> None:
     moments = [(0, "standing"), (max(first_in - int(fps) // 2, 0), "behind the ball"),
                (first_in, "the ball on the base"), (int(lifted[-1]) if len(lifted) else len(t) - 1, "lifted")]
     fig = plt.figure(figsize=(13, 5.6))
-    for k, (i, title) in enumerate(moments):
-        a = fig.add_subplot(2, 4, k + 1)
-        a.imshow(video[i])
-        a.set_title(f"{title} ({t[i]:.1f} s)", fontsize=9)
-        a.axis("off")
+    moments_row(fig, video, moments, fps)
     a = fig.add_subplot(2, 1, 2)
     a.plot(t, height * 100, "r-", lw=2, label="ball bottom above the plate (cm)")
     a.fill_between(t, 0, 12, where=inside, color="tab:orange", alpha=0.15, label="ball in the bowl")
@@ -61,11 +39,7 @@ def main() -> None:
     a.legend(loc="upper left", fontsize=8)
     fig.suptitle(f"Scoop demonstration {args.episode} (seed {meta['seed']}): "
                  f"{'success' if meta['extra'].get('demo_success') else 'failure'}")
-    fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(args.out) as tmp_png:
-        fig.savefig(tmp_png, dpi=80, format="png")
-    print(args.out)
+    save_png(fig, args.out, dpi=80)
 
 
 if __name__ == "__main__":

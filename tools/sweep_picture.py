@@ -11,17 +11,10 @@ import math
 import tempfile
 from pathlib import Path
 
-import matplotlib
+from picture import plt, read_episode, save_png
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from pipeline.formats import TRUTH_DIR, TRUTH_FILE  # noqa: E402
-from pipeline.store import atomic_path, read_zarr  # noqa: E402
-from pipeline.video import read_video  # noqa: E402
-from sim.demos import generate_episode  # noqa: E402
-from sim.tasks.sweep import HEAD_CENTRE  # noqa: E402
+from sim.demos import generate_episode
+from sim.tasks.sweep import HEAD_CENTRE
 
 
 def main() -> None:
@@ -31,10 +24,7 @@ def main() -> None:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         res = generate_episode("sweep", 0, args.seed, tmp)
-        ep = Path(tmp) / "episodes" / res["episode"]
-        video = read_video(ep / "cam0.mp4")
-        arrays, _ = read_zarr(ep / TRUTH_DIR / TRUTH_FILE, ["object_poses"])
-        poses = arrays["object_poses"]
+        _, video, poses = read_episode(Path(tmp) / "episodes" / res["episode"])
     phi = res["extra"]["push_dir_rad"]
     head = poses[:, 0, :3, :3] @ HEAD_CENTRE + poses[:, 0, :3, 3]
     block = poses[:, 1, :3, 3]
@@ -57,11 +47,7 @@ def main() -> None:
     ax[2].set_aspect("equal")
     ax[2].legend(loc="best", fontsize=8)
     fig.suptitle(f"Sweep demonstration, seed {args.seed}")
-    fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(args.out) as tmp_png:
-        fig.savefig(tmp_png, dpi=90, format="png")
-    print(args.out)
+    save_png(fig, args.out, dpi=90)
 
 
 if __name__ == "__main__":

@@ -18,6 +18,16 @@ STACK_SEED = 11
 SORT_SEED = 21
 
 
+def yaw_pose(xyz, yaw: float = 0.0):
+    """A 4x4 pose at `xyz`, turned by `yaw` (rad) about the world's z: how the judges' tests
+    place an object on the table."""
+    import numpy as np
+
+    from pipeline.geometry.se3 import make_T, so3_exp
+
+    return make_T(so3_exp([0.0, 0.0, yaw]), np.asarray(xyz, dtype=float))
+
+
 def short_config(**kw) -> SimConfig:
     """3 s episodes: the demonstrator compresses its plan to fit, the task still completes."""
     return SimConfig(duration_s=kw.pop("duration_s", 3.0), **kw)

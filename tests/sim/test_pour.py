@@ -15,6 +15,7 @@ from sim.config import SimConfig
 from sim.judge import Trial, TrialLog
 from sim.scenes import build_scene
 from sim.tasks import load_world, pour
+from tests.sim.conftest import yaw_pose
 
 CFG = SimConfig(distractors=(2, 2))
 
@@ -24,13 +25,6 @@ def scene():
     return build_scene("pour", np.random.default_rng(7), CFG)
 
 
-def _pose(xyz, yaw=0.0) -> np.ndarray:
-    T = np.eye(4)
-    c, s = math.cos(yaw), math.sin(yaw)
-    T[:2, :2] = [[c, -s], [s, c]]
-    T[:3, 3] = xyz
-    return T
-
 
 def _trial(scene, water=None, carried=True, completed=True, stop=None, collision_n=0.0, tilt=95.0,
            fell=0.0) -> Trial:
@@ -38,7 +32,7 @@ def _trial(scene, water=None, carried=True, completed=True, stop=None, collision
     then 40 of 48 in the cup and 2 still in the pot)."""
     if water is None:
         water = [(0.1 * i, pour.N_WATER, 0) for i in range(10)] + [(1.0, 2, 40)]
-    final = np.stack([_pose(scene.manipulated.pos, scene.manipulated.yaw), _pose(scene.objects[1].pos)])
+    final = np.stack([yaw_pose(scene.manipulated.pos, scene.manipulated.yaw), yaw_pose(scene.objects[1].pos)])
     log = TrialLog(cup_start=final[0], context_start=final[1:], carried=carried, collision_n=collision_n,
                    max_lift_m=0.1, max_tilt_deg=tilt, dropped_above_m=fell, samples=len(water),
                    extra={"water": water})
@@ -82,7 +76,7 @@ def test_scenes_put_the_cup_ahead_of_the_spout_in_view():
         assert abs(bearing) <= pour.CUP_BEARING_RAD + 1e-9
         assert in_view(CFG, (*cup.pos[:2], 0.0), margin=0.06) and in_view(CFG, (*pot.pos[:2], 0.0), margin=0.06)
         # every sphere starts over the pot's inside, apart from the others
-        T = _pose(pot.pos, pot.yaw)
+        T = yaw_pose(pot.pos, pot.yaw)
         water = pour.water_start(np.random.default_rng(seed), pot)
         local = (water - T[:3, 3]) @ T[:3, :3]
         assert np.all(local[:, :2] >= pour.INSIDE_LO[:2]) and np.all(local[:, :2] <= pour.INSIDE_HI[:2])
@@ -92,9 +86,9 @@ def test_scenes_put_the_cup_ahead_of_the_spout_in_view():
 
 
 def test_water_state_counts_the_pot_and_the_cup(scene):
-    T_pot = _pose((0.0, -0.1, 0.1), 0.3)
+    T_pot = yaw_pose((0.0, -0.1, 0.1), 0.3)
     cup = np.array([0.1, 0.1, pour.CUP_BASE_HALF])
-    poses = np.stack([T_pot, _pose(cup)])
+    poses = np.stack([T_pot, yaw_pose(cup)])
     in_pot = T_pot[:3, :3] @ [0.0, pour.BODY_Y, pour.BODY_BOTTOM + 0.01] + T_pot[:3, 3]
     in_cup = cup + [0.02, -0.01, 0.02]
     over_cup = cup + [0.0, 0.0, 0.2]  # falling into it: not yet in

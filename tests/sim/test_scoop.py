@@ -14,6 +14,7 @@ from sim.config import SimConfig
 from sim.judge import Trial, TrialLog
 from sim.scenes import build_scene
 from sim.tasks import load_world, scoop
+from tests.sim.conftest import yaw_pose
 
 CFG = SimConfig(distractors=(2, 2))
 
@@ -22,13 +23,6 @@ CFG = SimConfig(distractors=(2, 2))
 def scene():
     return build_scene("scoop", np.random.default_rng(7), CFG)
 
-
-def _pose(xyz, yaw=0.0) -> np.ndarray:
-    T = np.eye(4)
-    c, s = math.cos(yaw), math.sin(yaw)
-    T[:2, :2] = [[c, -s], [s, c]]
-    T[:3, 3] = xyz
-    return T
 
 
 def _in_bowl(T_scoop: np.ndarray, y: float = 0.02) -> np.ndarray:
@@ -42,10 +36,10 @@ def _trial(scene, ball=None, held=True, carried=True, completed=True, stop=None,
     if ball is None:
         ball = [(0.1 * i, 0.0, False, 0.05) for i in range(10)]
         ball += [(1.0 + 0.1 * i, 0.1 * min(i, 5) / 5, True, 0.05) for i in range(21)]
-    T_scoop = _pose((0.0, 0.0, 0.2))
-    final = np.stack([T_scoop, _pose(_in_bowl(T_scoop)), _pose(scene.objects[2].pos)])
-    start = np.stack([_pose(scene.objects[1].pos), _pose(scene.objects[2].pos)])
-    log = TrialLog(cup_start=_pose(scene.manipulated.pos), context_start=start, carried=carried,
+    T_scoop = yaw_pose((0.0, 0.0, 0.2))
+    final = np.stack([T_scoop, yaw_pose(_in_bowl(T_scoop)), yaw_pose(scene.objects[2].pos)])
+    start = np.stack([yaw_pose(scene.objects[1].pos), yaw_pose(scene.objects[2].pos)])
+    log = TrialLog(cup_start=yaw_pose(scene.manipulated.pos), context_start=start, carried=carried,
                    collision_n=collision_n, max_lift_m=0.1, samples=len(ball), extra={"ball": ball})
     return Trial(scene, final, log, stop, completed, released=not held, still_held=held,
                  movable_context=scoop.MOVABLE_CONTEXT)
@@ -102,7 +96,7 @@ def test_scenes_put_the_ball_by_the_rim_and_the_scoop_beyond_the_plate_in_view()
 
 
 def test_ball_in_bowl_is_between_the_walls_over_the_base():
-    T = _pose((0.1, -0.05, 0.2), yaw=0.7)
+    T = yaw_pose((0.1, -0.05, 0.2), yaw=0.7)
     assert scoop.ball_in_bowl(T, _in_bowl(T, 0.02))
     assert scoop.ball_in_bowl(T, _in_bowl(T, 0.06))  # at the open front, still over the base
     assert not scoop.ball_in_bowl(T, _in_bowl(T, 0.09))  # past the front edge
@@ -241,10 +235,10 @@ def test_a_round_target_has_a_footprint_for_the_recorders_drop_check(scene):
     from sim.judge import footprint_local, over_target
 
     ball = np.array(scene.objects[1].pos)
-    poses = np.stack([_pose(ball + [0.005, -0.008, 0.1]), _pose(ball), _pose(scene.objects[2].pos)])
+    poses = np.stack([yaw_pose(ball + [0.005, -0.008, 0.1]), yaw_pose(ball), yaw_pose(scene.objects[2].pos)])
     local, half = footprint_local(scene, poses, "red ball")
     np.testing.assert_allclose(half, [scoop.BALL_RADIUS] * 3)
     np.testing.assert_allclose(local, [0.005, -0.008, 0.1], atol=1e-12)
     assert over_target(scene, poses)
-    poses[0] = _pose(ball + [0.05, 0.0, 0.1])
+    poses[0] = yaw_pose(ball + [0.05, 0.0, 0.1])
     assert not over_target(scene, poses)

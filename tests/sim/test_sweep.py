@@ -17,6 +17,7 @@ from sim.judge import Trial, TrialLog
 from sim.scenes import build_scene
 from sim.tasks import load_world
 from sim.tasks import sweep
+from tests.sim.conftest import yaw_pose
 
 ROOT = Path(__file__).resolve().parents[2]
 FIXTURE = Path(__file__).parent / "fixtures" / "sweep_task.yaml"
@@ -28,14 +29,6 @@ def scene():
     return build_scene("sweep", np.random.default_rng(7), CFG)
 
 
-def _pose(xy, z=0.0, yaw=0.0) -> np.ndarray:
-    T = np.eye(4)
-    c, s = math.cos(yaw), math.sin(yaw)
-    T[:2, :2] = [[c, -s], [s, c]]
-    T[:3, 3] = [xy[0], xy[1], z]
-    return T
-
-
 def _trial(scene, block_move=0.15, block_angle_deg=0.0, head=None, held=True, carried=True, completed=True,
            stop=None, collision_n=0.0) -> Trial:
     """A finished sweep: the block moved ``block_move`` at ``block_angle_deg`` to the intended
@@ -44,8 +37,8 @@ def _trial(scene, block_move=0.15, block_angle_deg=0.0, head=None, held=True, ca
     a = math.radians(block_angle_deg)
     moved = np.array([d[0] * math.cos(a) - d[1] * math.sin(a), d[0] * math.sin(a) + d[1] * math.cos(a)])
     b0 = np.array(scene.object("red block").pos[:2])
-    start = np.stack([_pose(scene.manipulated.pos[:2], scene.manipulated.pos[2]), _pose(b0, 0.02)])
-    final = np.stack([_pose(b0 + d * 0.1, 0.09), _pose(b0 + moved * block_move, 0.02)])
+    start = np.stack([yaw_pose(scene.manipulated.pos), yaw_pose((*b0, 0.02))])
+    final = np.stack([yaw_pose((*(b0 + d * 0.1), 0.09)), yaw_pose((*(b0 + moved * block_move), 0.02))])
     if head is None:  # lowered, pushed 18 cm at 5 mm, raised
         head = [(0.05 * i, 0.06, 0.0) for i in range(5)]
         head += [(0.25 + 0.05 * i, 0.005, 0.18 * i / 20) for i in range(21)]
