@@ -49,7 +49,9 @@ class DatasetParams:
 @dataclass(frozen=True)
 class TrainParams:
     seed: int = 0
-    steps: int = 1000  # optimiser steps per variant (sized for a few minutes on 2 cores)
+    # optimiser steps per variant (sized for a few minutes on 2 cores): one number for every task,
+    # or per task name ("default" for the others), like mirror_x
+    steps: int | dict[str, int] = 1000
     batch_size: int = 64
     lr: float = 1e-3  # short CPU runs: 3e-4 (Diffusion Policy's 1e-4 regime) underfits in 1000 steps
     alpha_lr_scale: float = 10.0  # learning-rate multiplier of ResFiLM's alpha
@@ -83,8 +85,11 @@ class TrainParams:
     )
 
     def __post_init__(self) -> None:
-        if self.steps < 1 or self.batch_size < 1 or self.lr <= 0:
-            raise ValueError("steps, batch_size and lr must be positive")
+        if isinstance(self.steps, dict) and "default" not in self.steps:
+            raise ValueError("steps: per task name needs a 'default' entry")
+        per_task = self.steps.values() if isinstance(self.steps, dict) else [self.steps]
+        if any(not isinstance(n, int) or n < 1 for n in per_task) or self.batch_size < 1 or self.lr <= 0:
+            raise ValueError(f"steps (each task's), batch_size and lr must be positive; got steps={self.steps}")
         if "default" not in self.variants:
             raise ValueError("variants needs a 'default' entry")
         if self.nproc < 1:
@@ -105,6 +110,11 @@ class TrainParams:
 
     def variants_for(self, task: str) -> list[str]:
         return list(self.variants.get(task, self.variants["default"]))
+
+    def steps_for(self, task: str) -> int:
+        if isinstance(self.steps, dict):
+            return int(self.steps.get(task, self.steps["default"]))
+        return int(self.steps)
 
     def mirror_for(self, task: str) -> float:
         return float(self.mirror_x.get(task, self.mirror_x["default"]))

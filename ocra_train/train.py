@@ -171,6 +171,7 @@ def run_hash(config: PolicyConfig, train: TrainParams, dataset_path: Path, encod
     the dataset and, for variants that start from it, the pretrained tactile encoder."""
     skip = ("variants", "mirror_x", "threads", "workers", "checkpoint_every", "nproc")
     tp = {k: v for k, v in train.__dict__.items() if k not in skip}
+    tp["steps"] = train.steps_for(config.task)  # this run's own count: other tasks' runs keep their hash
     mirror = mirror_fraction(config, train)
     if mirror > 0:  # only this run's own fraction: a run without it keeps its hash
         tp["mirror_x"] = mirror
@@ -265,12 +266,13 @@ def train_variant(
                      cpu_s=cpu_before + time.process_time() - cpu_start)
         save_checkpoint(ckpt_dir, policy, ema.model, opt, state)
 
-    loop = _Loop(policy, ema, opt, params, ds_train, ds_val, extra, mirror, camera_mirror_pairs(config, mirror, rig), world)
+    loop = _Loop(policy, ema, opt, params, ds_train, ds_val, extra, mirror, camera_mirror_pairs(config, mirror, rig), world,
+                 train.steps_for(task))
     loop.run(train, state, save, f"train {task}/{variant}")
     wall = wall_before + time.perf_counter() - t_start  # across resumed sessions
     # CPU seconds of this process: on a shared machine wall time also counts other jobs
     cpu = cpu_before + time.process_time() - cpu_start
-    summary = {"run_hash": rh, "task": task, "variant": variant, "steps": train.steps, "train_wall_s": wall,
+    summary = {"run_hash": rh, "task": task, "variant": variant, "steps": loop.steps, "train_wall_s": wall,
                "train_cpu_s": cpu, "threads": torch.get_num_threads(), **_final_losses(state),
                "train_windows": len(ds_train), "val_windows": len(ds_val), "alpha": _resfilm_alpha(ema.model),
                "train_loss": state["train_loss"], "val_loss": state["val_loss"]}
@@ -299,12 +301,13 @@ class _Loop:
     mirror: float
     camera_pairs: dict | None
     world: World
+    steps: int  # the task's (TrainParams.steps_for)
 
     def step(self, train: TrainParams, step: int, loss_fn) -> float:
         """One optimiser step; returns the global batch's loss."""
         torch.manual_seed(step_seed(train.seed, step, self.world))
         for g in self.opt.param_groups:
-            g["lr"] = train.lr * g["lr_scale"] * lr_factor(step, train.warmup_steps, train.steps)
+            g["lr"] = train.lr * g["lr_scale"] * lr_factor(step, train.warmup_steps, self.steps)
         rows, weight = rank_rows(_batch_rows(len(self.ds_train), train.batch_size, train.seed, step), self.world)
         batch = self.ds_train.batch(rows, self.extra)
         if self.mirror > 0:
@@ -321,24 +324,24 @@ class _Loop:
         return global_loss(loss.item(), self.world)
 
     def run(self, train: TrainParams, state: dict, save, desc: str) -> None:
-        """Steps state["step"] .. train.steps, logging into `state`; `save(steps)` checkpoints (rank 0)."""
+        """Steps state["step"] .. self.steps, logging into `state`; `save(steps)` checkpoints (rank 0)."""
         val_extra = {k: v for k, v in self.extra.items() if k != TACTILE_FEATURES_MIRRORED}
         loss_fn = loss_function(self.policy, self.world)
         self.policy.train()
         window_losses: list[float] = []
-        with progress_bar(desc, total=train.steps) as advance:
+        with progress_bar(desc, total=self.steps) as advance:
             advance(state["step"])
-            for step in range(state["step"], train.steps):
+            for step in range(state["step"], self.steps):
                 window_losses.append(self.step(train, step, loss_fn))
                 done_steps = step + 1
-                if done_steps % train.log_every == 0 or done_steps == train.steps:
+                if done_steps % train.log_every == 0 or done_steps == self.steps:
                     state["train_loss"].append([done_steps, float(np.mean(window_losses))])
                     window_losses = []
-                if self.world.main and (done_steps % train.val_every == 0 or done_steps == train.steps):
+                if self.world.main and (done_steps % train.val_every == 0 or done_steps == self.steps):
                     vl = validation_loss(self.ema.model, self.ds_val, val_extra, train.seed)
                     if vl is not None:
                         state["val_loss"].append([done_steps, vl])
-                if self.world.main and done_steps % train.checkpoint_every == 0 and done_steps < train.steps:
+                if self.world.main and done_steps % train.checkpoint_every == 0 and done_steps < self.steps:
                     save(done_steps)
                 advance()
 
@@ -368,9 +371,8 @@ def _resfilm_alpha(policy: DiffusionPolicy) -> float | None:
 def write_loss_csv(path: Path, train_loss: list, val_loss: list) -> None:
     """step,train_loss,val_loss (val_loss empty where it was not computed), for DVC plots."""
     val = dict((int(s), v) for s, v in val_loss)
-    lines = ["step,train_loss,val_loss"]
-    for s, v in train_loss:
-        lines.append(f"{int(s)},{v:.6g},{'' if int(s) not in val else f'{val[int(s)]:.6g}'}")
+    lines = ["step,train_loss,val_loss", *(f"{int(s)},{v:.6g},{'' if int(s) not in val else f'{val[int(s)]:.6g}'}"
+                                           for s, v in train_loss)]
     with store.atomic_path(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n")
 
@@ -384,11 +386,10 @@ def plot_losses(path: Path, curves: dict[str, tuple[list, list]], title: str) ->
 
     fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
     for i, (name, (tr, va)) in enumerate(curves.items()):
-        colour = f"C{i}"
         if tr:
-            ax.plot(*zip(*tr), color=colour, label=f"{name} train")
+            ax.plot(*zip(*tr), color=f"C{i}", label=f"{name} train")
         if va:
-            ax.plot(*zip(*va), "o--", color=colour, ms=4, label=f"{name} val (EMA)")
+            ax.plot(*zip(*va), "o--", color=f"C{i}", ms=4, label=f"{name} val (EMA)")
     ax.set(xlabel="step", ylabel="diffusion loss", yscale="log", title=title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)

@@ -61,3 +61,22 @@ def test_sections_load_from_params_yaml(tmp_path):
     f.write_text("policy: {horizon: 6, n_action_steps: {default: 4}}\n")  # two downsamplings need 4k
     with pytest.raises(ParamsError, match="multiple of 4"):
         load_section("policy", f)
+
+
+def test_train_steps_per_task_and_in_the_run_hash(tmp_path):
+    """`steps` is one count, or one per task name ("default" for the others); a run's hash holds
+    its own task's count, so giving one task more steps leaves the others' runs as they were."""
+    from ocra_policy.config import PolicyConfig
+    from ocra_train.train import run_hash
+
+    assert TrainParams(steps=500).steps_for("pour") == 500
+    more = TrainParams(steps={"default": 1000, "pour": 3000})
+    assert (more.steps_for("pour"), more.steps_for("stack")) == (3000, 1000)
+    (tmp_path / "data.bin").write_bytes(b"x")
+    stack, pour = PolicyConfig(task="stack", tactile="none"), PolicyConfig(task="pour", tactile="none")
+    assert run_hash(stack, more, tmp_path) == run_hash(stack, TrainParams(), tmp_path)
+    assert run_hash(pour, more, tmp_path) != run_hash(pour, TrainParams(), tmp_path)
+    assert run_hash(pour, more, tmp_path) == run_hash(pour, TrainParams(steps=3000), tmp_path)
+    for bad, why in (({"pour": 3000}, "default"), ({"default": 1000, "pour": 0}, "positive"), (0, "positive")):
+        with pytest.raises(ValueError, match=why):
+            TrainParams(steps=bad)
