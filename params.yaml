@@ -396,8 +396,9 @@ train:
   seed: 0
   # per task name. Pour: chosen on val (seeds 106000-106009, Ours, 10 trials each; docs/status.md):
   # 1000 steps 0 of 10 (the carry undershot: 0.43 of the held-out demos' travel), 3000 1 of 10,
-  # 3000 with mirrored windows 2 of 10, 6000 1 of 10; every Pour variant alike
-  steps: {default: 1000, pour: 3000}
+  # 3000 with mirrored windows 2 of 10, 6000 1 of 10; every Pour variant alike. Sweep, the same
+  # way (seeds 102000-102009): 3000 steps 1 of 10, 3000 mirrored 3 of 10 (1000: 0 of 20 before)
+  steps: {default: 1000, pour: 3000, sweep: 3000}
   batch_size: 64
   lr: 0.001
   alpha_lr_scale: 10.0
@@ -409,8 +410,9 @@ train:
   # Stack: mirrored windows for every variant alike (clouds, images with the cameras swapped, pads
   # swapped; ocra_train/augment.py; 10 of its 12 demos carry the cup leftwards).
   # Not Weight Sort: its trays sit on fixed sides. Pour: its spout points either way along x, the
-  # cup ahead of it (12 of its 19 training demos pour to +x)
-  mirror_x: {default: 0.0, stack: 0.5, stack_single_view: 0.5, pour: 0.5}
+  # cup ahead of it (12 of its 19 training demos pour to +x). Sweep: its push direction is drawn
+  # all round, its layout x-symmetric
+  mirror_x: {default: 0.0, stack: 0.5, stack_single_view: 0.5, pour: 0.5, sweep: 0.5}
   log_every: 25
   val_every: 250
   eval_stride: 2
