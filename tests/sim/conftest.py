@@ -28,6 +28,15 @@ def yaw_pose(xyz, yaw: float = 0.0):
     return make_T(so3_exp([0.0, 0.0, yaw]), np.asarray(xyz, dtype=float))
 
 
+def assert_trials_apart_from_demos(spec) -> None:
+    """Neither split's trial seeds is one of the task's demonstration seeds."""
+    from deploy.evaluation_params import EvaluateParams
+
+    demos = set(range(spec.seed, spec.seed + spec.episodes))
+    for split in ("val", "test"):
+        assert not set(EvaluateParams().trial_seeds(spec.seed, spec.episodes, split)) & demos, split
+
+
 def short_config(**kw) -> SimConfig:
     """3 s episodes: the demonstrator compresses its plan to fit, the task still completes."""
     return SimConfig(duration_s=kw.pop("duration_s", 3.0), **kw)

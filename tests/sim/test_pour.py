@@ -15,7 +15,7 @@ from sim.config import SimConfig
 from sim.judge import Trial, TrialLog
 from sim.scenes import build_scene
 from sim.tasks import load_world, pour
-from tests.sim.conftest import yaw_pose
+from tests.sim.conftest import assert_trials_apart_from_demos, yaw_pose
 
 CFG = SimConfig(distractors=(2, 2))
 
@@ -193,17 +193,13 @@ def test_worlds_without_a_state_parameter_are_called_as_before():
 
 
 def test_params_entry_validates_and_its_trial_seeds_are_disjoint():
-    from deploy.evaluation_params import EvaluateParams
     from pipeline.tasks import task_spec
     from sim.tasks import world_for
 
     spec = task_spec("pour")
     assert spec.rotation == "registered" and spec.release == "hold" and spec.grasp.centre == "top"
     world_for("pour")  # prompts agree with the world's
-    ev = EvaluateParams()
-    for split in ("val", "test"):
-        seeds = ev.trial_seeds(spec.seed, spec.episodes, split)
-        assert not set(seeds) & set(range(spec.seed, spec.seed + spec.episodes))
+    assert_trials_apart_from_demos(spec)
 
 
 def test_the_robot_world_records_the_water_for_the_judge():

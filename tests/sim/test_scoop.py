@@ -14,7 +14,7 @@ from sim.config import SimConfig
 from sim.judge import Trial, TrialLog
 from sim.scenes import build_scene
 from sim.tasks import load_world, scoop
-from tests.sim.conftest import yaw_pose
+from tests.sim.conftest import assert_trials_apart_from_demos, yaw_pose
 
 CFG = SimConfig(distractors=(2, 2))
 
@@ -198,7 +198,6 @@ def test_the_raise_tips_the_bowl_back_about_its_back_edge():
 
 
 def test_params_entry_validates_and_its_trial_seeds_are_disjoint():
-    from deploy.evaluation_params import EvaluateParams
     from pipeline.tasks import task_spec
     from sim.tasks import world_for
 
@@ -206,10 +205,7 @@ def test_params_entry_validates_and_its_trial_seeds_are_disjoint():
     assert spec.rotation == "none" and spec.release == "hold"
     assert spec.grasp.centre == "top" and spec.grasp.min_height_m == 0.08
     world_for("scoop")  # prompts agree with the world's
-    ev = EvaluateParams()
-    for split in ("val", "test"):
-        seeds = ev.trial_seeds(spec.seed, spec.episodes, split)
-        assert not set(seeds) & set(range(spec.seed, spec.seed + spec.episodes))
+    assert_trials_apart_from_demos(spec)
 
 
 def test_the_robot_world_records_the_ball_for_the_judge():

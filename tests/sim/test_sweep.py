@@ -17,7 +17,7 @@ from sim.judge import Trial, TrialLog
 from sim.scenes import build_scene
 from sim.tasks import load_world
 from sim.tasks import sweep
-from tests.sim.conftest import yaw_pose
+from tests.sim.conftest import assert_trials_apart_from_demos, yaw_pose
 
 ROOT = Path(__file__).resolve().parents[2]
 FIXTURE = Path(__file__).parent / "fixtures" / "sweep_task.yaml"
@@ -156,7 +156,6 @@ def test_a_demonstration_sweeps_the_block_under_the_truth_judge():
 def test_params_entry_validates_and_its_trial_seeds_are_disjoint(tmp_path):
     """The robot-side entry (not in params.yaml yet): valid TaskSpec, the world's prompts, and
     evaluation seeds apart from the demonstrations'; docs/own-task.md shows the same entry."""
-    from deploy.evaluation_params import EvaluateParams
     from pipeline.tasks import task_spec
     from sim.tasks import world_for
 
@@ -170,10 +169,7 @@ def test_params_entry_validates_and_its_trial_seeds_are_disjoint(tmp_path):
     assert spec.rotation == "yaw" and spec.heading_period_deg == 180 and spec.release == "hold"
     assert spec.grasp.below_top_m == 0.05 and spec.grasp.min_height_m == 0.08
     world_for("sweep", path)  # prompts agree with the world's
-    ev = EvaluateParams()
-    for split in ("val", "test"):
-        seeds = ev.trial_seeds(spec.seed, spec.episodes, split)
-        assert not set(seeds) & set(range(spec.seed, spec.seed + spec.episodes))
+    assert_trials_apart_from_demos(spec)
 
 
 def test_the_robot_world_records_the_head_for_the_judge():
