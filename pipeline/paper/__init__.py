@@ -3,7 +3,8 @@
 Reads paper/reference.yaml (the paper's numbers and the tables' layout; docs/paper.md), the
 metrics files its rows name ({variant: {success, process_failure, outcome_failure, trials,
 split, ci95}}, what stages/evaluate.py writes) and each measured row's trials.json (outcome and
-reason per trial). It runs nothing: every figure comes from a file a stage wrote.
+reason per trial; where it is not on disk, the failures its evaluate report lists, which git keeps).
+It runs nothing: every figure comes from a file a stage wrote.
 
 Per row (a "cell": one task and one method):
 - status: ``measured``; ``not run: task <t> is not in params.yaml tasks``; ``not run: <file>

@@ -25,13 +25,57 @@ def read_json(path: Path) -> Any | None:
         raise PaperInputError(f"{path}: not valid JSON ({e}); re-run the stage that writes it") from None
 
 
+# One failed trial's line in evaluate's report (stages/evaluate.py table_markdown)
+FAILURE_LINE = re.compile(r"^- (?P<variant>\S+) trial (?P<index>\d+) \(seed (?P<seed>-?\d+)\): "
+                          r"(?P<outcome>process_failure|outcome_failure): (?P<reason>.*)$")
+
+
+@dataclass(frozen=True)
+class ReportedFailures:
+    """A variant's failed trials as evaluate's report lists them, read where its trials.json is
+    not on disk: the report (reports/<folder>/<name>.md) is kept in git, trials.json in DVC's
+    cache, so a clone without the cache still has every failure's reason."""
+
+    source: str
+    failed: tuple[dict, ...]
+
+
+def report_path(trials: str) -> str:
+    """reports/<folder>/<name>/<variant>/trials.json -> reports/<folder>/<name>.md (evaluate's layout)."""
+    return str(Path(trials).parent.parent.with_suffix(".md"))
+
+
+def failures_from_report(text: str, variant: str) -> tuple[dict, ...] | None:
+    """The failed trials of ``variant`` in an evaluate report's "Failures:" list, in order; None
+    when the report has no such list (a skipped task's report)."""
+    lines = text.splitlines()
+    if "Failures:" not in lines:
+        return None
+    found = (FAILURE_LINE.match(line) for line in lines[lines.index("Failures:") + 1:])
+    return tuple({"outcome": m["outcome"], "reason": m["reason"], "seed": int(m["seed"])}
+                 for m in found if m and m["variant"] == variant)
+
+
+def _trials_or_report(root: Path, trials: str, variant: str) -> Any | None:
+    content = read_json(root / trials)
+    if content is not None:
+        return content
+    report = report_path(trials)
+    if not (root / report).is_file():
+        return None
+    failed = failures_from_report((root / report).read_text(), variant)
+    return None if failed is None else ReportedFailures(report, failed)
+
+
 def read_inputs(reference: Reference, root: str | os.PathLike = ".") -> tuple[dict[str, Any], dict[str, Any]]:
-    """Every metrics file and trials.json the reference names: path -> content (None: missing)."""
+    """Every metrics file and trials.json the reference names: path -> content (None: missing;
+    a ReportedFailures where only the evaluate report that lists the variant's failures is there)."""
     root = Path(root)
     rows = [r for t in reference.tables for r in t.rows]
     names = [r.metrics for r in rows] + [e.metrics for r in rows for e in r.evidence]
     metrics = {m: read_json(root / m) for m in dict.fromkeys(names)}
-    trials = {p: read_json(root / p) for p in dict.fromkeys(r.trials for r in rows)}
+    variants = {r.trials: r.variant for r in rows}
+    trials = {p: _trials_or_report(root, p, v) for p, v in variants.items()}
     return metrics, trials
 
 
@@ -153,6 +197,11 @@ def build_cell(ref: RowRef, tasks: Iterable[str], metrics: Any, trials: Any, dep
     rates = {k: _rate(entry, k, n, where) for k in RATES}
     if trials is None:
         failures, note = (), f"{ref.trials} missing"
+    elif isinstance(trials, ReportedFailures):
+        failures = failure_breakdown(list(trials.failed), trials.source)
+        failed = n - round(rates["success"].value * n)
+        note = ("" if len(trials.failed) == failed else f"{trials.source} lists {len(trials.failed)} failed "
+                f"trials of {ref.variant}, {ref.metrics} counts {failed}")
     else:
         failures = failure_breakdown(trials, ref.trials)
         note = "" if len(trials) == n else f"{ref.trials} holds {len(trials)} trials, {ref.metrics} counts {n}"

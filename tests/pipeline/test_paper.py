@@ -195,6 +195,37 @@ def test_cells_read_their_trials_and_note_a_stale_file():
     assert cell(missing, "table_1", "stack", "ours").failures_note == "reports/evaluate/stack/ours/trials.json missing"
 
 
+def test_without_trials_json_the_failures_come_from_evaluates_report(tmp_path):
+    from stages.evaluate import summarize, table_markdown
+
+    seeds = iter(range(200000, 200040))
+    trials = {v: [dict(t, seed=next(seeds)) for t in ts] for v, ts in
+              {"ours": trials_list(18, DP_FAILURES[:2]), "dp_rgb": trials_list(11, DP_FAILURES)}.items()}
+    metrics = {v: summarize(ts, "test") for v, ts in trials.items()}
+    (tmp_path / "reports" / "evaluate").mkdir(parents=True)
+    (tmp_path / "reports" / "evaluate" / "stack.md").write_text(table_markdown("stack", metrics, trials))
+    (tmp_path / "metrics" / "evaluate").mkdir(parents=True)
+    (tmp_path / "metrics" / "evaluate" / "stack.json").write_text(json.dumps(metrics))
+    ref = paper.parse_reference(small_reference(), known_variants=VARIANTS, variant_titles=VARIANT_TITLES)
+    read_metrics, read_trials = paper.read_inputs(ref, tmp_path)
+    from_report = paper.build_report(ref, ["stack"], "stereo", read_metrics, read_trials)
+    from_json = build({"metrics/evaluate/stack.json": metrics},
+                      {f"reports/evaluate/stack/{v}/trials.json": ts for v, ts in trials.items()})
+    for row in ("ours", "dp_rgb"):
+        assert cell(from_report, "table_1", "stack", row).failures == cell(from_json, "table_1", "stack", row).failures
+        assert cell(from_report, "table_1", "stack", row).failures_note == ""
+    assert [g.count for g in cell(from_report, "table_1", "stack", "dp_rgb").failures] == [6, 2, 1]
+    # a report that lists fewer failures than the metrics count is noted, not trusted silently
+    (tmp_path / "metrics" / "evaluate" / "stack.json").write_text(json.dumps(dict(metrics, ours=entry(17, 0))))
+    stale = paper.build_report(ref, ["stack"], "stereo", *paper.read_inputs(ref, tmp_path))
+    assert cell(stale, "table_1", "stack", "ours").failures_note == (
+        "reports/evaluate/stack.md lists 2 failed trials of ours, metrics/evaluate/stack.json counts 3")
+    # neither file: the breakdown is missing and says which file
+    (tmp_path / "reports" / "evaluate" / "stack.md").write_text("# Closed-loop evaluation: stack\n\nSkipped: none.\n")
+    gone = paper.build_report(ref, ["stack"], "stereo", *paper.read_inputs(ref, tmp_path))
+    assert cell(gone, "table_1", "stack", "ours").failures_note == "reports/evaluate/stack/ours/trials.json missing"
+
+
 # ----------------------------------------------------------------------------- claims
 
 
