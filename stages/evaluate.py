@@ -158,9 +158,13 @@ def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim
             "perceive_ms": list(res.perceive_ms), "policy_ms": list(res.policy_ms),
             "prediction_wait_ms": list(res.prediction_wait_ms), "perceive_parts_ms": dict(res.perceive_parts_ms),
             "prediction_wait_ms_p95": _p(res.prediction_wait_ms, 95), "events": res.events,
-            # the judge's own figures: where a placed object ended; how far a pushed one went, and the
-            # stroke; how hard a fragile one was gripped
-            **{k: verdict[k] for k in ("placed", "block", "stroke", "grip") if k in verdict}}
+            **{k: verdict[k] for k in JUDGE_FIGURES if k in verdict}}
+
+
+# The judges' own figures kept per trial: where a placed object ended; how far a pushed one went,
+# and the stroke; how hard a fragile one was gripped; where the ball went on the scoop; where the
+# water went. Each key is one task's, so adding one leaves the other tasks' trials unchanged.
+JUDGE_FIGURES = ("placed", "block", "stroke", "grip", "lifted", "ball_off_plate", "ball_max_height_m", "pour")
 
 
 def _p50(x) -> float | None:
@@ -273,7 +277,8 @@ def run(task: str, params=None, variants: list[str] | None = None, models: Path 
     for name in names:  # fail before any trial if an export is missing or a depth can't run online
         variant, online_depth = split_row(name)
         if not (models / variant).is_dir():
-            raise FileNotFoundError(f"{models / variant}: no frozen policy for variant {variant!r} (run the export stage)")
+            raise FileNotFoundError(f"{models / variant}: no frozen policy for variant {variant!r} "
+                                    "(run the export stage)")
         if online_depth is not None and online_depth not in ONLINE_DEPTH:
             raise ValueError(f"evaluate variant {name!r}: online depth {online_depth!r} is not one of "
                              f"{', '.join(ONLINE_DEPTH)}")

@@ -107,6 +107,9 @@ def test_poured_needs_half_the_poured_and_a_fifth_of_all(in_pot, in_cup, ok):
 def test_judge_success_and_the_pour_missed(scene):
     r = pour.judge(_trial(scene))
     assert r["outcome"] == "success" and r["pour"]["in_cup"] == 40, r["reason"]
+    from stages.evaluate import JUDGE_FIGURES  # what a trial keeps of them in trials.json
+
+    assert {k for k in JUDGE_FIGURES if k in r} == {"pour"}
     missed = pour.judge(_trial(scene, water=[(0.0, 48, 0), (1.0, 0, 10)]))
     assert missed["outcome"] == "outcome_failure" and "missed the cup: 10 of the 48" in missed["reason"]
 

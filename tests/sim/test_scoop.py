@@ -4,6 +4,7 @@ demonstrations judged by it, the raise's tip back, and its params.yaml entry."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import mujoco
@@ -121,6 +122,12 @@ def test_judge_success(scene):
     r = scoop.judge(_trial(scene))
     assert r["outcome"] == "success", r["reason"]
     assert r["lifted"]["min_height_m"] == pytest.approx(0.1)
+    from stages.evaluate import (
+        JUDGE_FIGURES,  # what a trial keeps of them in trials.json
+    )
+
+    kept = {k: r[k] for k in JUDGE_FIGURES if k in r}
+    assert set(kept) == {"lifted", "ball_off_plate", "ball_max_height_m"} and json.loads(json.dumps(kept)) == kept
 
 
 @pytest.mark.parametrize("ball,why", [
