@@ -71,10 +71,10 @@ class TrainParams:
     # total batch stays batch_size. 1 = one process (the default); a run launched by torchrun
     # takes torchrun's WORLD_SIZE instead
     nproc: int = 1
-    # fraction of training windows reflected through the world's x = 0 plane, per task name
-    # ("default" for the others); 0 = off. Only for x-symmetric tasks (ocra_train.augment);
-    # every variant alike (images flipped with the cameras swapped, the pads swapped)
-    mirror_x: dict[str, float] = field(default_factory=lambda: {"default": 0.0})
+    # fraction of training windows reflected through the world's x = 0 plane: one fraction, or
+    # one per task name ("default" for the others); 0 = off. Only for x-symmetric tasks
+    # (ocra_train.augment); every variant alike (images flipped with the cameras swapped, the pads swapped)
+    mirror_x: float | dict[str, float] = field(default_factory=lambda: {"default": 0.0})
     # variants to train, per task name ("default" for the others); names from VARIANTS
     variants: dict[str, list[str]] = field(
         default_factory=lambda: {
@@ -98,11 +98,13 @@ class TrainParams:
             raise ValueError(f"batch_size: {self.batch_size} must split evenly over nproc = {self.nproc} processes")
         if self.workers is not None and self.workers < 1:
             raise ValueError(f"workers: must be >= 1 or null, got {self.workers}")
-        if "default" not in self.mirror_x:
-            raise ValueError("mirror_x needs a 'default' entry")
-        for task, frac in self.mirror_x.items():
-            if not 0.0 <= frac <= 1.0:
-                raise ValueError(f"mirror_x.{task}: a fraction of windows in [0, 1], got {frac}")
+        if isinstance(self.mirror_x, dict) and "default" not in self.mirror_x:
+            raise ValueError("mirror_x: per task name needs a 'default' entry")
+        per_task = self.mirror_x.items() if isinstance(self.mirror_x, dict) else [("", self.mirror_x)]
+        for task, frac in per_task:
+            if isinstance(frac, bool) or not isinstance(frac, (int, float)) or not 0.0 <= frac <= 1.0:
+                where = f"mirror_x.{task}" if task else "mirror_x"
+                raise ValueError(f"{where}: a fraction of windows in [0, 1], got {frac!r}")
         for task, names in self.variants.items():
             unknown = [n for n in names if n not in VARIANTS]
             if unknown:
@@ -117,7 +119,9 @@ class TrainParams:
         return int(self.steps)
 
     def mirror_for(self, task: str) -> float:
-        return float(self.mirror_x.get(task, self.mirror_x["default"]))
+        if isinstance(self.mirror_x, dict):
+            return float(self.mirror_x.get(task, self.mirror_x["default"]))
+        return float(self.mirror_x)
 
 
 @section("export")

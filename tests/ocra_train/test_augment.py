@@ -53,6 +53,11 @@ def test_mirror_fraction_is_validated_per_task():
         TrainParams(mirror_x={"default": 0.0, "stack": 1.5})
     with pytest.raises(ValueError, match="default"):
         TrainParams(mirror_x={"stack": 0.5})
+    # one fraction for every task, as train.steps takes one count
+    assert TrainParams(mirror_x=0.5).mirror_for("pour") == 0.5 and TrainParams(mirror_x=0).mirror_for("pour") == 0.0
+    for bad in (1.5, "half", True):
+        with pytest.raises(ValueError, match=r"^mirror_x: a fraction of windows in \[0, 1\]"):
+            TrainParams(mirror_x=bad)
 
 
 def test_mirror_fraction_per_variant_and_in_the_run_hash(tmp_path):
