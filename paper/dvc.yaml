@@ -39,7 +39,11 @@ stages:
       - tactile_flow
       - tactile_forces
     outs:
-      - reports/paper/view_generalisation
+      # the trials and videos in DVC's cache; the report that lists each failure in git, beside
+      # the metrics, as evaluate's (reports/paper.md reads its reasons from it on a clone without the cache)
+      - reports/paper/view_generalisation/${paper.view_generalisation.task}
+      - reports/paper/view_generalisation/${paper.view_generalisation.task}.md:
+          cache: false
     metrics:
       - metrics/paper/view_generalisation.json:
           cache: false

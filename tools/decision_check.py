@@ -19,13 +19,14 @@ import numpy as np
 import torch
 
 
-def decision_agreement(task: str, variant: str, split: str, still_mm: float, moves_mm: float) -> dict[int, tuple]:
+def decision_agreement(task: str, variant: str, split: str, still_mm: float, moves_mm: float,
+                       models: str = "models/{task}/train") -> dict[int, tuple]:
     from ocra_policy.load import load_policy
     from ocra_policy.observation import ACTION, STATE
     from ocra_policy.weights import EMA_NAME
     from ocra_train.windows import PolicyDataset
 
-    policy = load_policy(f"models/{task}/train/{variant}", EMA_NAME)
+    policy = load_policy(f"{models.format(task=task)}/{variant}", EMA_NAME)
     c = policy.config
     keys = list(dict.fromkeys([*c.input_keys, STATE, ACTION]))
     ds = PolicyDataset(f"data/dataset/{task}.zarr", split, keys, c.horizon, c.n_obs_steps, c.n_action_steps)
@@ -52,12 +53,15 @@ def main() -> None:
     ap.add_argument("--variant", action="append", required=True)
     ap.add_argument("--still-mm", type=float, default=2.0)
     ap.add_argument("--moves-mm", type=float, default=6.0)
+    ap.add_argument("--models", default="models/{task}/train",
+                    help="the folder of the variants' run folders (a val experiment's, say)")
     a = ap.parse_args()
     torch.set_num_threads(1)
     for variant in a.variant:
         for split in ("train", "val"):
-            res = decision_agreement(a.task, variant, split, a.still_mm, a.moves_mm)
-            print(variant, split, "episode: agreement (windows)",
+            res = decision_agreement(a.task, variant, split, a.still_mm, a.moves_mm, a.models)
+            mean = f"{np.mean([f for f, _ in res.values()]):.2f}" if res else "-"
+            print(variant, split, f"mean over episodes {mean}; episode: agreement (windows)",
                   ", ".join(f"{e}: {f:.2f} ({n})" for e, (f, n) in res.items()))
 
 
