@@ -397,7 +397,9 @@ train:
   # per task name. Pour: chosen on val (seeds 106000-106009, Ours, 10 trials each; docs/status.md):
   # 1000 steps 0 of 10 (the carry undershot: 0.43 of the held-out demos' travel), 3000 1 of 10,
   # 3000 with mirrored windows 2 of 10, 6000 1 of 10; every Pour variant alike. Sweep, the same
-  # way (seeds 102000-102009): 3000 steps 1 of 10, 3000 mirrored 3 of 10 (1000: 0 of 20 before)
+  # way (seeds 102000-102009): 3000 steps 1 of 10, 3000 mirrored 3 of 10 (1000: 0 of 20 before).
+  # Scoop keeps 1000 (seeds 105000-105009): 3000 steps 1 of 10, 3000 mirrored 0 of 10, 1000 1 of
+  # 10 (stop 33); the longer trainings push the ball off the plate (6 and 9 of 10)
   steps: {default: 1000, pour: 3000, sweep: 3000}
   batch_size: 64
   lr: 0.001
