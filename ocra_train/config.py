@@ -85,11 +85,11 @@ class TrainParams:
     )
 
     def __post_init__(self) -> None:
-        if isinstance(self.steps, dict) and "default" not in self.steps:
-            raise ValueError("steps: per task name needs a 'default' entry")
-        per_task = self.steps.values() if isinstance(self.steps, dict) else [self.steps]
-        if any(not isinstance(n, int) or n < 1 for n in per_task) or self.batch_size < 1 or self.lr <= 0:
-            raise ValueError(f"steps (each task's), batch_size and lr must be positive; got steps={self.steps}")
+        for where, n in _each_task(self.steps, "steps"):
+            if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+                raise ValueError(f"{where}: a positive whole number of optimiser steps, got {n!r}")
+        if self.batch_size < 1 or self.lr <= 0:
+            raise ValueError(f"batch_size and lr must be positive; got {self.batch_size} and {self.lr}")
         if "default" not in self.variants:
             raise ValueError("variants needs a 'default' entry")
         if self.nproc < 1:
@@ -98,12 +98,8 @@ class TrainParams:
             raise ValueError(f"batch_size: {self.batch_size} must split evenly over nproc = {self.nproc} processes")
         if self.workers is not None and self.workers < 1:
             raise ValueError(f"workers: must be >= 1 or null, got {self.workers}")
-        if isinstance(self.mirror_x, dict) and "default" not in self.mirror_x:
-            raise ValueError("mirror_x: per task name needs a 'default' entry")
-        per_task = self.mirror_x.items() if isinstance(self.mirror_x, dict) else [("", self.mirror_x)]
-        for task, frac in per_task:
+        for where, frac in _each_task(self.mirror_x, "mirror_x"):
             if isinstance(frac, bool) or not isinstance(frac, (int, float)) or not 0.0 <= frac <= 1.0:
-                where = f"mirror_x.{task}" if task else "mirror_x"
                 raise ValueError(f"{where}: a fraction of windows in [0, 1], got {frac!r}")
         for task, names in self.variants.items():
             unknown = [n for n in names if n not in VARIANTS]
@@ -114,14 +110,24 @@ class TrainParams:
         return list(self.variants.get(task, self.variants["default"]))
 
     def steps_for(self, task: str) -> int:
-        if isinstance(self.steps, dict):
-            return int(self.steps.get(task, self.steps["default"]))
-        return int(self.steps)
+        return int(_for_task(self.steps, task))
 
     def mirror_for(self, task: str) -> float:
-        if isinstance(self.mirror_x, dict):
-            return float(self.mirror_x.get(task, self.mirror_x["default"]))
-        return float(self.mirror_x)
+        return float(_for_task(self.mirror_x, task))
+
+
+def _each_task(value, key: str) -> list[tuple[str, object]]:
+    """(where, value) of a param that is one value for every task or one per task name; a
+    per-task mapping needs a 'default' entry."""
+    if not isinstance(value, dict):
+        return [(key, value)]
+    if "default" not in value:
+        raise ValueError(f"{key}: per task name needs a 'default' entry")
+    return [(f"{key}.{task}", v) for task, v in value.items()]
+
+
+def _for_task(value, task: str):
+    return value.get(task, value["default"]) if isinstance(value, dict) else value
 
 
 @section("export")

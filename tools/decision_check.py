@@ -57,12 +57,31 @@ def main() -> None:
                     help="the folder of the variants' run folders (a val experiment's, say)")
     a = ap.parse_args()
     torch.set_num_threads(1)
+    kinds = episode_kinds(a.task)
     for variant in a.variant:
         for split in ("train", "val"):
             res = decision_agreement(a.task, variant, split, a.still_mm, a.moves_mm, a.models)
-            mean = f"{np.mean([f for f, _ in res.values()]):.2f}" if res else "-"
-            print(variant, split, f"mean over episodes {mean}; episode: agreement (windows)",
-                  ", ".join(f"{e}: {f:.2f} ({n})" for e, (f, n) in res.items()))
+            means = {"all": [f for f, _ in res.values()]}
+            for e, (f, _) in res.items():  # the world's episode kinds, e.g. Texture Sort's "hex/first"
+                for kind in kinds(e):
+                    means.setdefault(kind, []).append(f)
+            print(variant, split, "mean over episodes:",
+                  ", ".join(f"{k} {np.mean(v):.2f} ({len(v)})" for k, v in means.items()) or "-")
+            print("  episode: agreement (windows)", ", ".join(f"{e}: {f:.2f} ({n})" for e, (f, n) in res.items()))
+
+
+def episode_kinds(task: str):
+    """Episode n -> the kinds its world gives it: a world with VARIANTS (sim/tasks/<world>.py,
+    episode n is VARIANTS[n % len]) gives "hex/first" and its parts "hex" and "first"."""
+    import importlib
+
+    from pipeline.tasks import load_tasks
+
+    world = importlib.import_module(f"sim.tasks.{load_tasks()[task].world_name(task)}")
+    names = getattr(world, "VARIANTS", ())
+    if not names:
+        return lambda n: ()
+    return lambda n: (names[n % len(names)], *names[n % len(names)].split("/"))
 
 
 if __name__ == "__main__":
