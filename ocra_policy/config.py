@@ -66,6 +66,9 @@ class PolicyConfig:
     # the latest observation steps whose touch is encoded: 1 halves the ViT's share of a chunk
     # (touch is a present-state signal; motion history comes from the clouds and poses)
     tactile_obs_steps: int = 1
+    # how the ViT's patch tokens become a pad's features: mean, or grid4 (a 4 x 4 grid of token
+    # means, 16x the size; keeps where on the pad a contact pattern sits)
+    tactile_pooling: Literal["mean", "grid4"] = "mean"
     use_state: bool = True  # the object's current pose (translation + 6D rotation) as input
     n_obs_steps: int = 2
     horizon: int = 16
@@ -106,6 +109,7 @@ class PolicyConfig:
             ("fusion", ("resfilm", "concat")),
             ("action_mode", ("relative", "absolute")),
             ("prediction_type", ("epsilon", "sample")),
+            ("tactile_pooling", ("mean", "grid4")),
         ):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"PolicyConfig.{name}={getattr(self, name)!r}; expected one of {allowed}")

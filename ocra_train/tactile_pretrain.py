@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from ocra_train.checkpoint import load_optimizer_state, save_optimizer_state
-from ocra_policy.models.tactile_vit import TactileViT, TactileViTConfig, tactile_input
+from ocra_policy.models.tactile_vit import TactileViT, TactileViTConfig, pool_tokens, tactile_input
 
 PROBE_POOLINGS = ("mean", "grid4")
 GRID_L2 = 1e-4  # 16 D features: chosen on a validation fifth of the probe's train part (docs/tactile.md)
@@ -200,21 +200,6 @@ def frozen_tokens(model: TactileViT, x: torch.Tensor, batch: int = 256) -> torch
     model.eval()
     with torch.no_grad():
         return torch.cat([model.tokens(x[i : i + batch]) for i in range(0, x.shape[0], batch)])
-
-
-def pool_tokens(tokens: torch.Tensor, pooling: str) -> torch.Tensor:
-    """(B, N, D) tokens -> probe features: `mean` (B, D), as the policy pools; `grid4` (B, 16 D),
-    the square token grid average-pooled to 4 x 4 cells (keeps where on the pad a feature sits)."""
-    if pooling == "mean":
-        return tokens.mean(dim=1)
-    if pooling == "grid4":
-        B, N, D = tokens.shape
-        g = math.isqrt(N)
-        if g * g != N or g < 4:
-            raise ValueError(f"grid4 pooling needs a square token grid of side >= 4, got {N} tokens")
-        grid = tokens.transpose(1, 2).reshape(B, D, g, g)
-        return torch.nn.functional.adaptive_avg_pool2d(grid, 4).flatten(1)
-    raise ValueError(f"unknown probe pooling {pooling!r}; known: {PROBE_POOLINGS}")
 
 
 def probe_report(model: TactileViT, p, corpus_path: str | Path) -> dict:

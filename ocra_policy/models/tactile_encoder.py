@@ -1,5 +1,9 @@
 """Both tactile pads through one TactileViT, pooled features concatenated and projected.
 
+The pooling of the ViT's tokens is ``policy.tactile_pooling``: their mean (the default), or a
+4 x 4 grid of token means, which keeps where on the pad a pattern sits (the linear probe tells
+hex from oct prisms at 0.91 with it against 0.74 with the mean, docs/tactile.md).
+
 f_t = LayerNorm(W_p [ViT(left), ViT(right)]) + W_l [totals(left), totals(right)]: the ViT's
 contact-pattern features plus each pad's total (normal, shear_x, shear_y) force, summed from
 its force field. The ViT's LayerNorms make its features largely blind to load magnitude (a
@@ -24,7 +28,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from ocra_policy.models.tactile_vit import TactileViT, TactileViTConfig, tactile_input
+from ocra_policy.models.tactile_vit import TactileViT, TactileViTConfig, pool_tokens, pooled_dim, tactile_input
 
 
 def load_vit(kind: str, checkpoint: str | Path, seed: int = 0) -> TactileViT:
@@ -75,6 +79,7 @@ class TactileEncoder(nn.Module):
         n_pads: int = 2,
         cell_mm: float = 0.4,
         trainable: bool = False,
+        pooling: str = "mean",
     ) -> None:
         super().__init__()
         if vit_config.input_kind != "force_field":
@@ -89,16 +94,18 @@ class TactileEncoder(nn.Module):
         del self.vit.mask_token
         self.n_pads = n_pads
         self.cell_mm = cell_mm
+        self.pooling = pooling  # of the ViT's tokens (tactile_vit.pool_tokens)
+        self.vit_dim = pooled_dim(vit_config, pooling)
         self.trainable = trainable
         self.vit.requires_grad_(trainable)
-        self.project = nn.Sequential(nn.Linear(n_pads * vit_config.embed_dim, out_dim), nn.LayerNorm(out_dim))
+        self.project = nn.Sequential(nn.Linear(n_pads * self.vit_dim, out_dim), nn.LayerNorm(out_dim))
         self.load_project = nn.Linear(n_pads * 3, out_dim)
         self.out_dim = out_dim
 
     @property
     def feature_dim(self) -> int:
-        """Size of the (cacheable) features of one frame: ViT features + 3 totals per pad."""
-        return self.n_pads * (self.vit.config.embed_dim + 3)
+        """Size of the (cacheable) features of one frame: pooled ViT features + 3 totals per pad."""
+        return self.n_pads * (self.vit_dim + 3)
 
     def load_vit_weights(self, vit: TactileViT) -> None:
         state = {k: v for k, v in vit.state_dict().items() if not k.startswith(("decoder", "mask_token"))}
@@ -121,7 +128,7 @@ class TactileEncoder(nn.Module):
     def features(self, vit_input: torch.Tensor, totals: torch.Tensor) -> torch.Tensor:
         """`prepare_force_fields` output (B, pads, 3, s, s) + (B, pads, 3) -> (B, pads * (D + 3))."""
         B = vit_input.shape[0]
-        f = self.vit(vit_input.flatten(0, 1))
+        f = pool_tokens(self.vit.tokens(vit_input.flatten(0, 1)), self.pooling)
         return torch.cat([f.reshape(B, -1), totals.reshape(B, -1)], dim=-1)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:

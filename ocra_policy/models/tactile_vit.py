@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -337,6 +338,33 @@ class TactileViT(nn.Module):
         )
 
 
+TOKEN_POOLINGS = ("mean", "grid4")
+
+
+def pool_tokens(tokens: torch.Tensor, pooling: str) -> torch.Tensor:
+    """(B, N, D) patch tokens -> features: `mean` (B, D), TactileViT.forward's; `grid4` (B, 16 D),
+    the square token grid average-pooled to 4 x 4 cells, so a feature keeps where on the pad it
+    sits (the mean is a bag of local patterns and hardly sees a contact band's width:
+    docs/tactile.md, "Pooling is most of the gap")."""
+    if pooling == "mean":
+        return tokens.mean(dim=1)
+    if pooling == "grid4":
+        B, N, D = tokens.shape
+        g = math.isqrt(N)
+        if g * g != N or g < 4:
+            raise ValueError(f"grid4 pooling needs a square token grid of side >= 4, got {N} tokens")
+        grid = tokens.transpose(1, 2).reshape(B, D, g, g)
+        return F.adaptive_avg_pool2d(grid, 4).flatten(1)
+    raise ValueError(f"unknown token pooling {pooling!r}; known: {TOKEN_POOLINGS}")
+
+
+def pooled_dim(config: TactileViTConfig, pooling: str) -> int:
+    """Size of pool_tokens' features for a ViT of `config`."""
+    if pooling not in TOKEN_POOLINGS:
+        raise ValueError(f"unknown token pooling {pooling!r}; known: {TOKEN_POOLINGS}")
+    return config.embed_dim * (16 if pooling == "grid4" else 1)
+
+
 def frozen_features(model: TactileViT, x: torch.Tensor, batch: int = 256) -> torch.Tensor:
     """Pooled features of a large input tensor in eval mode without gradients (for probes)."""
     model.eval()
@@ -347,4 +375,5 @@ def frozen_features(model: TactileViT, x: torch.Tensor, batch: int = 256) -> tor
     return torch.cat(out) if out else torch.zeros(0, model.feature_dim)
 
 
-__all__ = ["TactileViT", "TactileViTConfig", "tactile_input", "frozen_features", "sincos_pos_embed"]
+__all__ = ["TactileViT", "TactileViTConfig", "tactile_input", "frozen_features", "sincos_pos_embed", "pool_tokens",
+           "pooled_dim", "TOKEN_POOLINGS"]

@@ -105,7 +105,7 @@ def test_pretraining_is_deterministic_and_resumes_exactly(tmp_path):
 
 
 def test_grid4_pooling_keeps_where_on_the_pad_a_token_is():
-    from ocra_train.tactile_pretrain import pool_tokens
+    from ocra_policy.models.tactile_vit import pool_tokens
 
     # 8 x 8 tokens (row-major, as TactileViT.tokens orders patches), channel 0 = column, 1 = row
     rows, cols = torch.meshgrid(torch.arange(8.0), torch.arange(8.0), indexing="ij")
@@ -117,5 +117,25 @@ def test_grid4_pooling_keeps_where_on_the_pad_a_token_is():
     assert torch.allclose(grid[1, :, 3], torch.tensor([0.5, 2.5, 4.5, 6.5]))  # rows vary down a column
     with pytest.raises(ValueError, match="square token grid"):
         pool_tokens(torch.zeros(1, 10, 2), "grid4")
-    with pytest.raises(ValueError, match="unknown probe pooling"):
+    with pytest.raises(ValueError, match="unknown token pooling"):
         pool_tokens(tokens, "cls")
+
+
+def test_the_policy_s_tactile_encoder_pools_its_tokens_as_configured():
+    from ocra_policy.models.tactile_encoder import TactileEncoder
+
+    cfg = TactileViTConfig(image_size=32, patch_size=8, embed_dim=16, depth=1, num_heads=2)
+    fields = torch.rand(3, 2, 3, 20, 20)
+    mean = TactileEncoder(cfg, out_dim=8, pooling="mean")
+    grid = TactileEncoder(cfg, out_dim=8, pooling="grid4")
+    grid.vit.load_state_dict(mean.vit.state_dict())
+    assert (mean.feature_dim, grid.feature_dim) == (2 * (16 + 3), 2 * (16 * 16 + 3))
+    fm, fg = mean.vit_features(fields), grid.vit_features(fields)
+    assert fm.shape == (3, mean.feature_dim) and fg.shape == (3, grid.feature_dim)
+    # the grid's cells average to the mean of the tokens (each of the 16 cells holds 1 token here)
+    cells = fg[:, : 16 * 16].reshape(3, 16, 16).mean(-1)
+    torch.testing.assert_close(cells, fm[:, :16], rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(fg[:, -6:], fm[:, -6:])  # the pads' totals, the same
+    assert grid(fg).shape == (3, 8)
+    with pytest.raises(ValueError, match="unknown token pooling"):
+        TactileEncoder(cfg, out_dim=8, pooling="cls")
