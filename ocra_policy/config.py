@@ -69,6 +69,7 @@ class PolicyConfig:
     # how the ViT's patch tokens become a pad's features: mean, or grid4 (a 4 x 4 grid of token
     # means, 16x the size; keeps where on the pad a contact pattern sits)
     tactile_pooling: Literal["mean", "grid4"] = "mean"
+    tactile_dropout: float = 0.0  # on the pooled ViT features, in training only
     use_state: bool = True  # the object's current pose (translation + 6D rotation) as input
     n_obs_steps: int = 2
     horizon: int = 16
@@ -115,6 +116,8 @@ class PolicyConfig:
                 raise ValueError(f"PolicyConfig.{name}={getattr(self, name)!r}; expected one of {allowed}")
         if not 1 <= self.tactile_obs_steps <= self.n_obs_steps:
             raise ValueError("tactile_obs_steps must be between 1 and n_obs_steps")
+        if not 0.0 <= self.tactile_dropout < 1.0:
+            raise ValueError(f"PolicyConfig.tactile_dropout={self.tactile_dropout!r}; expected 0 <= p < 1")
         if self.n_obs_steps - 1 + self.n_action_steps > self.horizon:
             raise ValueError("n_obs_steps - 1 + n_action_steps must fit in horizon")
 

@@ -96,7 +96,8 @@ class DiffusionPolicy(nn.Module):
         if c.uses_tactile:
             vit_cfg = TactileViTConfig.from_dict(c.tactile_vit) if c.tactile_vit else TactileViTConfig()
             self.tactile_encoder = seeded(3, lambda: TactileEncoder(
-                vit_cfg, visual_dim, c.n_pads, c.tactile_cell_mm, c.tactile_finetune, c.tactile_pooling
+                vit_cfg, visual_dim, c.n_pads, c.tactile_cell_mm, c.tactile_finetune, c.tactile_pooling,
+                c.tactile_dropout
             ))
             self.fusion = seeded(4, lambda: make_fusion(c.fusion, visual_dim, c.resfilm_alpha == "per_channel"))
             step_dim = self.fusion.out_dim

@@ -80,6 +80,7 @@ class TactileEncoder(nn.Module):
         cell_mm: float = 0.4,
         trainable: bool = False,
         pooling: str = "mean",
+        dropout: float = 0.0,
     ) -> None:
         super().__init__()
         if vit_config.input_kind != "force_field":
@@ -99,6 +100,8 @@ class TactileEncoder(nn.Module):
         self.trainable = trainable
         self.vit.requires_grad_(trainable)
         self.project = nn.Sequential(nn.Linear(n_pads * self.vit_dim, out_dim), nn.LayerNorm(out_dim))
+        # on the pooled ViT features, in training only (no weights: checkpoints load as before)
+        self.feature_dropout = nn.Dropout(dropout) if dropout > 0 else nn.Identity()
         self.load_project = nn.Linear(n_pads * 3, out_dim)
         self.out_dim = out_dim
 
@@ -134,4 +137,4 @@ class TactileEncoder(nn.Module):
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """`vit_features` output, its pad totals standardised -> (B, out_dim)."""
         n_load = 3 * self.n_pads
-        return self.project(features[..., :-n_load]) + self.load_project(features[..., -n_load:])
+        return self.project(self.feature_dropout(features[..., :-n_load])) + self.load_project(features[..., -n_load:])

@@ -52,3 +52,11 @@ def test_every_variant_is_an_override_of_known_fields():
     names = {f.name for f in dataclasses.fields(PolicyParams)}
     for overrides in VARIANTS.values():
         assert set(overrides) <= names
+
+
+def test_the_tactile_pooling_and_dropout_are_checked():
+    assert PolicyConfig(tactile_pooling="grid4", tactile_dropout=0.5).tactile_pooling == "grid4"
+    with pytest.raises(ValueError, match="tactile_pooling='max'"):
+        PolicyConfig(tactile_pooling="max")
+    with pytest.raises(ValueError, match="tactile_dropout"):
+        PolicyConfig(tactile_dropout=1.0)

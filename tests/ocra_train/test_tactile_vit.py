@@ -139,3 +139,16 @@ def test_the_policy_s_tactile_encoder_pools_its_tokens_as_configured():
     assert grid(fg).shape == (3, 8)
     with pytest.raises(ValueError, match="unknown token pooling"):
         TactileEncoder(cfg, out_dim=8, pooling="cls")
+
+
+def test_the_tactile_feature_dropout_acts_in_training_only():
+    from ocra_policy.models.tactile_encoder import TactileEncoder
+
+    cfg = TactileViTConfig(image_size=16, patch_size=8, embed_dim=16, depth=1, num_heads=2)
+    plain, dropped = TactileEncoder(cfg, out_dim=8), TactileEncoder(cfg, out_dim=8, dropout=0.5)
+    dropped.load_state_dict(plain.state_dict())  # no weights of its own: checkpoints load as before
+    features = plain.vit_features(torch.rand(4, 2, 3, 12, 12))
+    plain.eval(), dropped.eval()
+    torch.testing.assert_close(dropped(features), plain(features))
+    dropped.train()
+    assert not torch.allclose(dropped(features), plain(features))
