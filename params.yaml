@@ -438,7 +438,7 @@ export_lerobot: {robot_type: ocra_object_centric, scene_cloud: false}
 deploy:
   rate_hz: 10.0
   horizon: {execute_steps: null, playback_speed: 0.5, replan_lead_steps: 2, max_lead_fraction: 0.25, prediction_nice: 19,
-    prediction_worker: process, prediction_slack_only: true, first_chunk_lead_steps: 0}
+    prediction_worker: process, first_chunk_lead_steps: 0}
   grip_pid: {kp: 0.2, ki: 2.0, kd: 0.0, feedforward: 0.6, reference_tau_s: 0.3, derivative_cutoff_hz: 2.0,
     anti_windup: back_calculation, tracking_gain: 5.0}
   force: {min_n: 1.0, max_n: 20.0, ceiling_n: 30.0}

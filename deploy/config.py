@@ -65,10 +65,6 @@ class HorizonParams:
     # the prediction worker's Linux niceness (0-19): the loop preempts it, so it runs on the core
     # time the loop leaves idle (for a thread this cannot keep it off the interpreter lock)
     prediction_nice: int = 19
-    # the process worker's network calls only in the loop's slack, never during a control step
-    # (deploy/slack_gate.py): each starts only if its last measured time fits before the next
-    # step; a chunk late at its step is waited for as before, so no result depends on it
-    prediction_slack_only: bool = True
     # the trial's first chunk: 0 predicts it at the first control step, which waits for it; k
     # predicts it in the background from the grasp's settling squeeze, k control steps before
     # the first (at most the settle, runner.SETTLE_S); the arm holds still meanwhile, so none

@@ -20,8 +20,7 @@ prediction starts ``lead`` steps before they run out, in a worker thread, while 
 chunk executes. With lead 4 on an 8-action chunk it starts the very step the current chunk is
 spliced in (the lead is capped at half a chunk so that this always fits, and by default at a
 quarter, ``horizon.max_lead_fraction``: skipping more cost short chunks their success on val).
-A prediction that is late is waited for at its planned step; it is never spliced earlier or
-later, so which observation a chunk comes from
+A prediction that is late is waited for at its planned step; it is never spliced earlier or later, so which observation a chunk comes from
 and which step uses it never depend on how long the prediction took: a simulated trial is the
 same seed for seed on any machine. ``wait_ms`` says, per control step, how long the step waited
 for a prediction (a synchronous prediction counts whole: the first chunk of a trial is one).
@@ -85,9 +84,7 @@ class ChunkPlanner:
         if async_replan and self.lead and horizon.prediction_worker == "process":
             from deploy.prediction_process import prediction_process
 
-            self._child = prediction_process(policy, self._nice, horizon.prediction_slack_only)
-        self._gate = self._child.gate if self._child is not None else None
-        self._step_t0 = 0.0
+            self._child = prediction_process(policy, self._nice)
         self._splice_step = 0  # the control step the pending chunk is spliced in at ...
         self._pending_skip = 0  # ... and its actions skipped there (lead; 0 for a prefetched first chunk)
         self._pose_now: np.ndarray | None = None
@@ -100,19 +97,12 @@ class ChunkPlanner:
 
     def step_started(self) -> None:
         """A control step starts: a thread worker pauses at its next pause point until
-        step_done(); so does a process worker with ``prediction_slack_only`` (else it runs on at
-        its lower priority)."""
+        step_done() (a process worker runs on at its lower priority)."""
         self._step_free.clear()
-        if self._gate is not None:
-            self._step_t0 = time.monotonic()
-            self._gate.hold()
 
     def step_done(self) -> None:
-        """The control step is done: the worker may run until the next step_started(), which a
-        paced loop reaches one control period after this step's."""
+        """The control step is done: the worker may run until the next step_started()."""
         self._step_free.set()
-        if self._gate is not None:
-            self._gate.open_until(self._step_t0 + 1.0 / self.rate_hz)
 
     def push(self, step: dict[str, np.ndarray], T_world_object: np.ndarray) -> None:
         """Append one observation step; the first one is repeated to fill the window, like the dataset."""
@@ -127,7 +117,7 @@ class ChunkPlanner:
     def new_pick(self) -> None:
         """The next pick of a trial: no window, no plan, and a chunk still predicted for the last
         pick collected and dropped (the worker stays up)."""
-        self._open()
+        self._step_free.set()
         if self._pending is not None:
             try:
                 self._pending.result()
@@ -143,7 +133,6 @@ class ChunkPlanner:
         control step: spliced in there whole (the arm holds still until then, so none of its
         actions have passed). Nothing when re-planning is synchronous or a chunk is planned."""
         if self.lead and self._pending is None and not self.plan:
-            self._open()  # no control step runs until the first one
             self._start_prediction()
             self._splice_step, self._pending_skip = self.step, 0
 
@@ -184,22 +173,14 @@ class ChunkPlanner:
         """A pending chunk's result; a held step lets the worker run while it waits."""
         if pending.done() or self._step_free.is_set():
             return pending.result()
-        self._open()
+        self._step_free.set()
         try:
             return pending.result()
         finally:
             self._step_free.clear()
-            if self._gate is not None:
-                self._gate.hold()
-
-    def _open(self) -> None:
-        """No control step runs (or one waits for the worker): the worker may run freely."""
-        self._step_free.set()
-        if self._gate is not None:
-            self._gate.open()
 
     def close(self) -> None:
-        self._open()  # a paused worker finishes, so shutdown can join it
+        self._step_free.set()  # a paused worker finishes, so shutdown can join it
         if self._child is not None and self._pending is not None:
             from deploy.prediction_process import PredictionProcessError
 

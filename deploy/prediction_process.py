@@ -14,9 +14,7 @@ beside the simulated world's stepping, which made chunks late. In a child proces
 own interpreter; at a low priority (``nice``) it mostly takes the core time the loop leaves
 idle, including the idle core during a control step. It still shares the machine's cores and
 caches: steps that overlap a prediction ran slower, and on a busy machine a niced child can be
-starved until its chunk is late (docs/status.md, issue 18). So with ``slack_only`` (the
-default, deploy.horizon.prediction_slack_only) each network call waits at its pause point until
-it fits in the loop's slack (deploy.slack_gate); a late chunk's step opens the gate.
+starved until its chunk is late (docs/status.md, issue 18).
 
 The child loads the same export with the same runtime (deploy.policy_files.load_frozen) and the
 parent's torch thread count, and runs exactly ``policy.predict(window, seed=seed)``: the same
@@ -37,8 +35,6 @@ from pathlib import Path
 
 import numpy as np
 
-from deploy.slack_gate import SlackGate, SliceClock
-
 START_TIMEOUT_S = 120.0  # importing torch and loading the programs on a busy machine
 
 
@@ -46,9 +42,8 @@ class PredictionProcessError(RuntimeError):
     """The prediction process failed to start, failed a prediction, or died."""
 
 
-def _serve(conn, path: str, eager: bool, threads: int, nice: int, gate: SlackGate | None = None) -> None:
-    """The child: load the policy, then answer (window, seed) requests until None; with a
-    gate, each network call waits for the loop's slack (deploy.slack_gate)."""
+def _serve(conn, path: str, eager: bool, threads: int, nice: int) -> None:
+    """The child: load the policy, then answer (window, seed) requests until None."""
     try:
         import torch
 
@@ -58,8 +53,6 @@ def _serve(conn, path: str, eager: bool, threads: int, nice: int, gate: SlackGat
         from deploy.policy_files import load_frozen
 
         policy = load_frozen(path, eager=eager)
-        parent = mp.parent_process()
-        slices = SliceClock(gate, alive=lambda: parent is None or parent.is_alive())
         conn.send(("ready", None))
     except BaseException:  # noqa: BLE001 - anything the parent must see, named
         conn.send(("error", traceback.format_exc()))
@@ -74,11 +67,8 @@ def _serve(conn, path: str, eager: bool, threads: int, nice: int, gate: SlackGat
         window, seed = request
         try:
             t0 = time.perf_counter()
-            slices.begin()
-            actions = policy.predict(window, seed=seed, pause_point=slices.pause_point)
-            slices.end()
-            compute_s = time.perf_counter() - t0 - slices.waited_s  # the gate's waits excluded
-            conn.send(("ok", (np.asarray(actions), compute_s * 1000.0)))
+            actions = policy.predict(window, seed=seed)
+            conn.send(("ok", (np.asarray(actions), (time.perf_counter() - t0) * 1000.0)))
         except BaseException:  # noqa: BLE001
             conn.send(("error", traceback.format_exc()))
 
@@ -86,14 +76,11 @@ def _serve(conn, path: str, eager: bool, threads: int, nice: int, gate: SlackGat
 class PredictionProcess:
     """One child process serving one export's predictions, one request at a time."""
 
-    def __init__(self, path: str | Path, eager: bool = False, threads: int = 1, nice: int = 0,
-                 slack_only: bool = False) -> None:
+    def __init__(self, path: str | Path, eager: bool = False, threads: int = 1, nice: int = 0) -> None:
         self.path = str(path)
         ctx = mp.get_context("spawn")  # a fork would copy the loop's threads and torch's state
-        # slack_only: the loop holds and opens this gate around its control steps
-        self.gate = SlackGate(ctx) if slack_only else None
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_serve, args=(child, self.path, eager, threads, nice, self.gate),
+        self._proc = ctx.Process(target=_serve, args=(child, self.path, eager, threads, nice),
                                  name=f"ocra-predict:{Path(self.path).name}", daemon=True)
         self._proc.start()
         child.close()
@@ -156,24 +143,21 @@ class PredictionProcess:
 _WORKERS: dict[tuple, PredictionProcess] = {}
 
 
-def prediction_process(policy, nice: int = 0, slack_only: bool = False) -> PredictionProcess | None:
+def prediction_process(policy, nice: int = 0) -> PredictionProcess | None:
     """The child process for a policy loaded from an export folder (deploy.policy_files.load_frozen
-    records it), started on first use and kept; None for a policy that has no folder.
-    ``slack_only``: its network calls run only in the loop's slack (PredictionProcess.gate)."""
+    records it), started on first use and kept; None for a policy that has no folder."""
     path = getattr(policy, "source_dir", None)
     if path is None:
         return None
     import torch
 
-    key = (str(path), bool(getattr(policy, "loaded_eager", False)), torch.get_num_threads(), int(nice),
-           bool(slack_only))
+    key = (str(path), bool(getattr(policy, "loaded_eager", False)), torch.get_num_threads(), int(nice))
     worker = _WORKERS.get(key)
     if worker is not None and not worker.alive:
         worker.close()
         worker = None
     if worker is None:
-        worker = _WORKERS[key] = PredictionProcess(key[0], eager=key[1], threads=key[2], nice=key[3],
-                                                   slack_only=key[4])
+        worker = _WORKERS[key] = PredictionProcess(key[0], eager=key[1], threads=key[2], nice=key[3])
     return worker
 
 

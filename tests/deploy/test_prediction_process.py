@@ -4,7 +4,6 @@ that fails or dies is named, never waited on forever."""
 from __future__ import annotations
 
 import shutil
-import time
 
 import numpy as np
 import pytest
@@ -54,16 +53,13 @@ def test_the_planner_runs_its_background_predictions_in_the_child(export):
         planner = ChunkPlanner(policy, o2g, HorizonParams(replan_lead_steps=1, prediction_worker=worker),
                                rate_hz=10.0, data_fps=20.0, seed=5)
         assert (planner._child is not None) == (worker == "process")
-        assert (planner._gate is not None) == (worker == "process")  # prediction_slack_only's default
         targets = []
         try:
             for step in range(10):
                 planner.step = step
                 window = example_window(policy.config, policy.normalizer, seed=step)
                 planner.push({k: v[-1] for k, v in window.items()}, np.eye(4))
-                planner.step_started()  # as the runner does: the gate held while the step runs
                 targets.append(planner.next_target())
-                planner.step_done()
         finally:
             planner.close()
         assert len(planner.policy_ms) >= 3  # the first chunk, then the background ones
@@ -88,25 +84,5 @@ def test_a_child_that_dies_mid_prediction_is_named(export):
         with pytest.raises(PredictionProcessError, match="died"):
             worker.submit(example_window(policy.config, policy.normalizer, seed=1), 0)
             worker.result()
-    finally:
-        worker.close()
-
-
-def test_a_gated_child_runs_only_while_the_gate_is_open(export):
-    policy = load_frozen(export)
-    worker = PredictionProcess(export, slack_only=True)
-    try:
-        window = example_window(policy.config, policy.normalizer, seed=4)
-        worker.gate.hold()  # a control step runs
-        worker.submit(window, 2)
-        time.sleep(1.0)
-        assert not worker.done()  # it waits at its first pause point
-        worker.gate.open_until(time.monotonic() - 1.0)  # a step that overran: no slack at all
-        time.sleep(0.5)
-        assert not worker.done()
-        worker.gate.open()
-        actions, compute_ms = worker.result()
-        np.testing.assert_array_equal(actions, policy.predict(window, seed=2))
-        assert compute_ms < 1000.0  # the gate's waits are not counted as compute
     finally:
         worker.close()
