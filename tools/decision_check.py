@@ -22,12 +22,27 @@ import torch
 def decision_agreement(task: str, variant: str, split: str, still_mm: float, moves_mm: float,
                        models: str = "models/{task}/train") -> dict[int, tuple]:
     from ocra_policy.load import load_policy
-    from ocra_policy.observation import ACTION, STATE
     from ocra_policy.weights import EMA_NAME
-    from ocra_train.windows import PolicyDataset
 
     policy = load_policy(f"{models.format(task=task)}/{variant}", EMA_NAME)
     c = policy.config
+    batch, rows, episode, shown_dx = decision_windows(task, c, split, still_mm, moves_mm)
+    if len(rows) == 0:
+        return {}
+    inputs = {k: v[torch.from_numpy(rows)].numpy() for k, v in batch.items() if k in c.input_keys}
+    predicted_dx = policy.predict(inputs, seed=0)[:, :, 0].sum(1)
+    agree: dict[int, list[bool]] = {}
+    for j, r in enumerate(rows):
+        agree.setdefault(int(episode[r]), []).append(bool(np.sign(predicted_dx[j]) == np.sign(shown_dx[r])))
+    return {e: (float(np.mean(v)), len(v)) for e, v in sorted(agree.items())}
+
+
+def decision_windows(task: str, c, split: str, still_mm: float, moves_mm: float):
+    """(the split's windows as one batch, the decision rows, each window's episode, each
+    window's demonstrated x motion over the executed actions)."""
+    from ocra_policy.observation import ACTION, STATE
+    from ocra_train.windows import PolicyDataset
+
     keys = list(dict.fromkeys([*c.input_keys, STATE, ACTION]))
     ds = PolicyDataset(f"data/dataset/{task}.zarr", split, keys, c.horizon, c.n_obs_steps, c.n_action_steps)
     episode = np.searchsorted(ds.episode_ends, ds.windows[:, 0].numpy(), side="right")
@@ -37,14 +52,7 @@ def decision_agreement(task: str, variant: str, split: str, still_mm: float, mov
     shown_dx = batch[ACTION][:, start:start + c.n_action_steps, 0].numpy().sum(1)
     still = np.abs(state[:, -1, 0] - state[:, 0, 0]) < still_mm / 1000
     rows = np.flatnonzero(still & (np.abs(shown_dx) > moves_mm / 1000))
-    if len(rows) == 0:
-        return {}
-    inputs = {k: v[torch.from_numpy(rows)].numpy() for k, v in batch.items() if k in c.input_keys}
-    predicted_dx = policy.predict(inputs, seed=0)[:, :, 0].sum(1)
-    agree: dict[int, list[bool]] = {}
-    for j, r in enumerate(rows):
-        agree.setdefault(int(episode[r]), []).append(bool(np.sign(predicted_dx[j]) == np.sign(shown_dx[r])))
-    return {e: (float(np.mean(v)), len(v)) for e, v in sorted(agree.items())}
+    return batch, rows, episode, shown_dx
 
 
 def main() -> None:
