@@ -375,6 +375,11 @@ policy:
   tactile_encoder: models/tactile_encoder
   tactile_finetune: false
   tactile_obs_steps: 1
+  # mean or grid4 (a 4 x 4 grid of the ViT's token means). Texture Sort, val seeds 104000-104009,
+  # Ours, 10 trials each (docs/status.md, stop 37): grid4 4 of 10 at 1000 steps, 6 at 3000, 5 at
+  # 3000 with dropout 0.5, against the mean's 4 and 5: not the default
+  tactile_pooling: mean
+  tactile_dropout: 0.0  # on the pooled ViT features, in training only
   use_state: true
   n_obs_steps: 2
   horizon: 16

@@ -34,9 +34,9 @@ import numpy as np
 import torch
 
 from ocra_train.checkpoint import load_optimizer_state, save_optimizer_state
-from ocra_policy.models.tactile_vit import TactileViT, TactileViTConfig, pool_tokens, tactile_input
+from ocra_policy.models.tactile_vit import TOKEN_POOLINGS, TactileViT, TactileViTConfig, pool_tokens, tactile_input
 
-PROBE_POOLINGS = ("mean", "grid4")
+PROBE_POOLINGS = TOKEN_POOLINGS  # each probed; the headline keys are the mean's, which the policy reads by default
 GRID_L2 = 1e-4  # 16 D features: chosen on a validation fifth of the probe's train part (docs/tactile.md)
 
 
