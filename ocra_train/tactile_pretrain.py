@@ -123,7 +123,9 @@ def pretrain(p, corpus_path: str | Path, checkpoint_dir: str | Path | None = Non
     state = _load_ckpt(ckpt, key, model, opt) if ckpt else None
     start = state["step"] if state else 0
     losses: list[float] = list(state.get("losses", [])) if state else []
-    timed_steps, timed_s = 0, 0.0
+    # the throughput of every step timed so far, resumed ones included: a run resumed from a
+    # finished checkpoint reports the run that took the steps (older checkpoints: None)
+    timed_steps, timed_s = (int(state.get("timed_steps", 0)), float(state.get("timed_s", 0.0))) if state else (0, 0.0)
     model.train()
     with progress_bar("tactile MAE pretraining", total=total) as advance:
         advance(start)
@@ -146,7 +148,8 @@ def pretrain(p, corpus_path: str | Path, checkpoint_dir: str | Path | None = Non
                 timed_s += time.perf_counter() - t0
             advance()
             if ckpt and ((step + 1) % p.checkpoint_every == 0 or step + 1 == total):
-                _save_ckpt(ckpt, model, opt, {"key": key, "step": step + 1, "losses": losses})
+                _save_ckpt(ckpt, model, opt, {"key": key, "step": step + 1, "losses": losses,
+                                              "timed_steps": timed_steps, "timed_s": timed_s})
     ips = p.batch_size * timed_steps / timed_s if timed_s > 0 else None
     k = max(1, len(losses) // 10)
     stats = {"images_per_s": ips, "steps": total, "images": total * p.batch_size,
@@ -195,8 +198,9 @@ def ridge_probe(ftr, ytr, fte, yte, l2: float = 1.0) -> tuple[float, float]:
     return float(r2), float(100 * (pred - yte).abs().sum() / yte.abs().sum())
 
 
-def frozen_tokens(model: TactileViT, x: torch.Tensor, batch: int = 256) -> torch.Tensor:
-    """(B, N, D) patch tokens of a large input tensor, eval mode, no gradients."""
+def frozen_tokens(model: TactileViT, x: torch.Tensor, batch: int = 64) -> torch.Tensor:
+    """(B, N, D) patch tokens of a large input tensor, eval mode, no gradients. Batches of 64 ran
+    1.2x faster than 256 on 2 threads (126 vs 106 images/s; the probe's 12,000 take ~2 min)."""
     model.eval()
     with torch.no_grad():
         return torch.cat([model.tokens(x[i : i + batch]) for i in range(0, x.shape[0], batch)])

@@ -7,7 +7,8 @@ diffusion timesteps, point subsets, crops) is drawn after seeding the global RNG
 exactly the steps an uninterrupted one would have.
 
 Speed: a frozen tactile ViT is run once per dataset frame up front and its features cached,
-instead of once per sample per step.
+instead of once per sample per step (and shared with the task's other variants that have the
+same ViT: ocra_train.tactile_features).
 
 Output folder (models/<task>/train/<variant>/): config.json, model.safetensors (training
 weights), ema.safetensors (EMA weights, what evaluation and export use),
@@ -32,6 +33,7 @@ from pipeline import store
 from pipeline.progress import progress_bar
 from ocra_train.augment import TACTILE_FEATURES_MIRRORED, mirror_camera_pairs, mirror_force_fields, mirror_x
 from ocra_train.checkpoint import load_checkpoint, save_checkpoint
+from ocra_train.tactile_features import cache_tactile_features
 from ocra_policy.weights import EMA_NAME, NORMALIZER_NAME, WEIGHTS_NAME, save_weights
 from ocra_train.config import TrainParams
 from ocra_train.distributed import World, barrier, check_batch, global_loss, loss_function, rank_rows, step_seed, world_from_env
@@ -110,18 +112,6 @@ def lr_factor(step: int, warmup: int, total: int) -> float:
     if step < warmup:
         return (step + 1) / warmup
     return 0.5 * (1.0 + math.cos(math.pi * min(1.0, (step - warmup) / max(1, total - warmup))))
-
-
-def cache_tactile_features(policy: DiffusionPolicy, data: dict[str, torch.Tensor], batch: int = 64) -> torch.Tensor:
-    """Frozen ViT features of every dataset frame (F, pads * D)."""
-    enc = policy.tactile_encoder
-    tac = data[TACTILE]
-    out = []
-    with torch.inference_mode(), progress_bar("tactile features", total=math.ceil(len(tac) / batch)) as advance:
-        for i in range(0, len(tac), batch):
-            out.append(enc.vit_features(tac[i : i + batch].float()))
-            advance()
-    return torch.cat(out).clone()
 
 
 def mirror_fraction(config: PolicyConfig, train: TrainParams) -> float:

@@ -8,6 +8,7 @@ outside a Literal raise `ParamsError` naming the dotted key and what would be ac
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import importlib
 import os
@@ -71,17 +72,33 @@ def params_path(path: str | os.PathLike | None = None) -> Path:
     return Path(path or os.environ.get("OCRA_PARAMS", DEFAULT_PARAMS))
 
 
+# libyaml's parser where PyYAML has it: ~9x faster on params.yaml than the pure-Python one, which
+# cost a closed-loop trial ~0.5 s (it reads its sections ~8 times); the same documents either way
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_PARSED: dict[tuple[str, str], dict[str, Any]] = {}  # (file, its text) -> parsed: re-read, never stale
+_PARSED_MAX = 8
+
+
 def read_params(path: str | os.PathLike | None = None) -> dict[str, Any]:
+    """params.yaml as a dict (a fresh copy: callers may change it). The file is read every call
+    and parsed once per distinct text, so an edited file is never served from before the edit."""
     p = params_path(path)
     if not p.is_file():
         raise ParamsError(f"{p}: params file not found (run from the repository root or set OCRA_PARAMS)")
-    try:
-        data = yaml.safe_load(p.read_text()) or {}
-    except yaml.YAMLError as e:
-        raise ParamsError(f"{p}: not valid YAML ({e})") from None
-    if not isinstance(data, dict):
-        raise ParamsError(f"{p}: expected a mapping of sections at the top level")
-    return data
+    text = p.read_text()
+    key = (str(p.resolve()), text)
+    data = _PARSED.get(key)
+    if data is None:
+        try:
+            data = yaml.load(text, Loader=_YAML_LOADER) or {}
+        except yaml.YAMLError as e:
+            raise ParamsError(f"{p}: not valid YAML ({e})") from None
+        if not isinstance(data, dict):
+            raise ParamsError(f"{p}: expected a mapping of sections at the top level")
+        if len(_PARSED) >= _PARSED_MAX:
+            _PARSED.pop(next(iter(_PARSED)))
+        _PARSED[key] = data
+    return copy.deepcopy(data)
 
 
 def from_dict(cls: type[T], data: Any, where: str) -> T:
@@ -192,8 +209,6 @@ def load_section(name: str, path: str | os.PathLike | None = None, overrides: di
 
 def apply_overrides(data: dict, overrides: dict[str, Any]) -> dict:
     """Set dotted keys (`depth.backend=sensor`) in a nested dict copy."""
-    import copy
-
     out = copy.deepcopy(data)
     for dotted, value in overrides.items():
         node = out

@@ -97,11 +97,14 @@ class RigRenderer:
 
     # ------------------------------------------------------------------ rendering
 
-    def render(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def render(self, data: mujoco.MjData, truth: bool = True
+               ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """``truth=False``: the colour pass alone, (rgb, None, None): what a camera sees, at about
+        half the cost, for a closed-loop step whose online depth is not the simulated sensor's."""
         C, H, W = len(self.cameras), self.height, self.width
         rgb = np.empty((C, H, W, 3), np.uint8)
-        depth = np.empty((C, H, W), np.float32)
-        labels = np.empty((C, H, W), np.uint8)
+        depth = np.empty((C, H, W), np.float32) if truth else None
+        labels = np.empty((C, H, W), np.uint8) if truth else None
         self._gl.make_current()
         flags = self._scene.flags
         for k, cid in enumerate(self._cam_ids):
@@ -114,6 +117,8 @@ class RigRenderer:
             mujoco.mjr_render(self._rect, self._scene, self._ctx)
             mujoco.mjr_readPixels(self._rgb_buf, None, self._rect, self._ctx)
             rgb[k] = self._rgb_buf[::-1]
+            if not truth:
+                continue
             # segmentation pass: ids + depth
             flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = True
             flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = True

@@ -99,7 +99,7 @@ class RobotWorld:
         self.t0 = float(self.data.time)
         self.renderer = RigRenderer(self.model, self.cfg.camera_names, self.cfg.width, self.cfg.height,
                                     self.scene.body_labels(), fast=self.cfg.fast_render)
-        self._frame_cache: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._frame_cache: tuple[float, np.ndarray, np.ndarray | None] | None = None
         self._depth_cache: tuple[float, np.ndarray] | None = None
         # the depth sensor's noise: its own stream, so the scene and the pads draw as before
         self._depth_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xDE9]))
@@ -179,7 +179,7 @@ class RobotWorld:
 
     # -- sensing
     def render(self) -> np.ndarray:
-        return self._frames()[0]
+        return self._frames(depth=False)[0]
 
     def sensor_depth(self) -> np.ndarray:
         """(camera, H, W) float32 metres, 0 = no return: each camera's depth as the simulated
@@ -194,11 +194,14 @@ class RobotWorld:
             self._depth_cache = (self.now, np.stack(mm).astype(np.float32) / 1000.0)
         return self._depth_cache[1]
 
-    def _frames(self) -> tuple[np.ndarray, np.ndarray]:
-        if self._frame_cache is None or self._frame_cache[0] != self.now:
+    def _frames(self, depth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """This instant's (rgb, depth); ``depth=False`` may skip the depth pass (None then), which
+        halves a step's rendering when only the cameras' colour is read (stereo online depth)."""
+        cached = self._frame_cache
+        if cached is None or cached[0] != self.now or (depth and cached[2] is None):
             mujoco.mj_forward(self.model, self.data)
-            rgb, depth, _ = self.renderer.render(self.data)
-            self._frame_cache = (self.now, rgb, depth)
+            rgb, d, _ = self.renderer.render(self.data, truth=depth)
+            self._frame_cache = (self.now, rgb, d)
         return self._frame_cache[1], self._frame_cache[2]
 
     def tactile_image(self, pad: str) -> np.ndarray:

@@ -55,8 +55,10 @@ def main() -> None:
     except (ParamsError, FileNotFoundError, ValueError) as e:
         raise SystemExit(f"error: {e}") from None
     store.write_json_metrics(METRICS, metrics)
+    ips = metrics["images_per_s"]  # None: resumed from a finished checkpoint that kept no timing
     print(f"{OUT}: probe accuracy {metrics['probe_accuracy_pretrained']:.3f} pretrained vs "
-          f"{metrics['probe_accuracy_scratch']:.3f} scratch; {metrics['images_per_s']:.0f} images/s", file=sys.stderr)
+          f"{metrics['probe_accuracy_scratch']:.3f} scratch; "
+          + (f"{ips:.0f} images/s" if ips is not None else "no steps timed (resumed)"), file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -72,6 +72,29 @@ def train_and_evaluate(job: VariantJob) -> tuple[dict, dict]:
     return train_job(job), evaluate_variant(job.run_dir, job.dataset, job.train.eval_stride)
 
 
+# A variant's cost relative to a plain cloud policy's, from the stop-37 `make demo` log (1000 steps, one
+# core each): the RGB encoder adds ~0.7; a frozen ViT's feature pass over every frame ~0.35 (twice
+# with mirrored windows). Only the order of the jobs uses it.
+RGB_COST, TACTILE_PASS_COST = 0.7, 0.35
+
+
+def longest_first(names: list[str], policy, train, task: str) -> list[str]:
+    """The variants, the costliest first, so the last to start on a free core is a short one
+    (Weight Sort's four on two cores: 8.1 min in the params' order). Ties keep the params' order,
+    which puts Ours before Ours w/o fusion: the second reads the first's ViT features
+    (ocra_train.tactile_features) instead of waiting on the same computation beside it."""
+    from ocra_policy.config import variant_policy
+
+    passes = 2 if train.mirror_for(task) > 0 else 1
+
+    def cost(name: str) -> float:
+        p = variant_policy(policy, name)
+        frozen_vit = p.tactile != "none" and not p.tactile_finetune
+        return 1.0 + RGB_COST * (p.obs == "rgb") + TACTILE_PASS_COST * passes * frozen_vit
+
+    return sorted(names, key=cost, reverse=True)
+
+
 def run(task: str, dataset: Path, out_dir: Path, metrics_file: Path, plots: Path,
         policy=None, train=None, variants: list[str] | None = None) -> dict:
     from ocra_train.distributed import barrier, world_from_env
@@ -97,8 +120,11 @@ def run(task: str, dataset: Path, out_dir: Path, metrics_file: Path, plots: Path
     else:
         workers = min(train.workers or default_workers(), len(names))
         per_variant = dataclasses.replace(train, threads=train.threads or max(1, (os.cpu_count() or 1) // workers))
-        jobs = [VariantJob(Path(dataset), out_dir / name, policy, per_variant, task, name) for name in names]
-        done = run_map(train_and_evaluate, jobs, workers=workers, desc=f"train {task}: variants")
+        order = longest_first(names, policy, train, task)  # the results don't depend on the order
+        jobs = [VariantJob(Path(dataset), out_dir / name, policy, per_variant, task, name) for name in order]
+        finished = run_map(train_and_evaluate, jobs, workers=workers, desc=f"train {task}: variants")
+        by_name = dict(zip(order, finished))
+        done = [by_name[name] for name in names]
     results, curves = {}, {}
     for name, (summary, errors) in zip(names, done):
         results[name] = {**{k: errors.get(k) for k in METRIC_KEYS[:3]}, "train_wall_s": summary.get("train_wall_s"),

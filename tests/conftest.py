@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("OCRA_QUIET", "1")
+if "OCRA_FEATURE_CACHE" not in os.environ:  # the tests' trainings keep their ViT features out of the checkout
+    os.environ["OCRA_FEATURE_CACHE"] = tempfile.mkdtemp(prefix="ocra-test-features-")
+    atexit.register(shutil.rmtree, os.environ["OCRA_FEATURE_CACHE"], True)
 
 from pathlib import Path  # noqa: E402
 

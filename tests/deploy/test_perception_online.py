@@ -114,8 +114,10 @@ def test_the_worlds_sensor_depth_is_seeded_cached_and_holed():
     for _ in range(2):
         w = RobotWorld("stack", 100_002, SimConfig(distractors=(2, 2)))
         try:
-            d = w.sensor_depth()
+            rgb = w.render().copy()  # the colour pass alone (what a stereo step reads) ...
+            d = w.sensor_depth()  # ... then the same instant's depth is rendered when asked for
             assert w.sensor_depth() is d  # same sim time: the same frame
+            np.testing.assert_array_equal(w.render(), rgb)
             w.advance(0.05)
             frames.append((d, w.sensor_depth()))
         finally:

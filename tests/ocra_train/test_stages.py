@@ -67,3 +67,17 @@ def test_export_stage_freezes_every_variant(chain):
     assert load_policy(frozen / "dp_rgb").config.obs == "rgb"
     with pytest.raises(FileNotFoundError, match="not trained"):
         export_stage.run("toy", root / "models" / "toy" / "train", root / "x", ExportParams(), variants=["ours_wo_fusion"])
+
+
+def test_variants_start_costliest_first_and_report_in_the_params_order(chain):
+    *_, results, _ = chain
+    assert list(results) == ["ours", "dp_rgb"]  # the metrics keep the params' order
+    from ocra_policy.config import VARIANTS
+    from pipeline.config import load_section
+
+    policy, train = load_section("policy"), tiny_train_params(variants={"default": list(VARIANTS)})
+    order = train_stage.longest_first(list(VARIANTS), policy, train, "toy")
+    assert sorted(order) == sorted(VARIANTS)
+    assert order.index("dp_rgb") < order.index("dp_wo_oc") and order[-1] in ("dp_wo_oc", "ours_wo_tactile")
+    # a tie keeps the params' order: Ours computes the ViT features that Ours w/o fusion then reads
+    assert order.index("ours") < order.index("ours_wo_pretrain") < order.index("ours_wo_fusion")

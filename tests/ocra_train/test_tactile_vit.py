@@ -95,6 +95,9 @@ def test_pretraining_is_deterministic_and_resumes_exactly(tmp_path):
     resumed, _ = pretrain(p, corpus, tmp_path / "ckpt", key="k")
     for a, b in zip(full.state_dict().values(), resumed.state_dict().values()):
         torch.testing.assert_close(a, b)
+    # resumed from the finished checkpoint: no step left to take, the steps' throughput still reported
+    _, finished = pretrain(p, corpus, tmp_path / "ckpt", key="k")
+    assert finished["images_per_s"] is not None and finished["images_per_s"] > 0
     other, _ = pretrain(dataclasses.replace(p, seed=1), corpus)
     assert not torch.equal(other.patch_embed.weight, full.patch_embed.weight)
     rep = probe_report(full, p, corpus)

@@ -8,7 +8,7 @@ from typing import Literal
 
 import pytest
 
-from pipeline.config import ParamsError, apply_overrides, from_dict, validate_all
+from pipeline.config import ParamsError, apply_overrides, from_dict, read_params, validate_all
 
 
 @dataclass(frozen=True)
@@ -62,3 +62,23 @@ def test_unknown_section_is_reported(tmp_path: Path):
     p.write_text("tasks: {stack: {source: sim}}\ndepht: {backend: sensor}\n")
     with pytest.raises(ParamsError, match="unknown section.*depht"):
         validate_all(p)
+
+
+def test_read_params_sees_an_edit_and_hands_out_copies(tmp_path: Path):
+    p = tmp_path / "params.yaml"
+    p.write_text("depth: {backend: sensor}\n")
+    first = read_params(p)
+    first["depth"]["backend"] = "changed by a caller"
+    assert read_params(p) == {"depth": {"backend": "sensor"}}  # a caller's edit stays its own
+    p.write_text("depth: {backend: stereo}\n")  # the same file with new text
+    assert read_params(p) == {"depth": {"backend": "stereo"}}
+
+
+def test_read_params_names_a_broken_file(tmp_path: Path):
+    p = tmp_path / "params.yaml"
+    p.write_text("depth: {backend: [\n")
+    with pytest.raises(ParamsError, match="params.yaml: not valid YAML"):
+        read_params(p)
+    p.write_text("- a\n- b\n")
+    with pytest.raises(ParamsError, match="expected a mapping of sections"):
+        read_params(p)

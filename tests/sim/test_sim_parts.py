@@ -183,7 +183,11 @@ def test_render_labels_depth_and_rig_projection():
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     with RigRenderer(model, cfg.camera_names, cfg.width, cfg.height, scene.body_labels()) as r:
+        colour_only = r.render(data, truth=False)
         rgb, depth, labels = r.render(data)
+        # the colour pass alone (a closed-loop step with stereo depth) sees the same pixels
+        assert colour_only[1:] == (None, None) and np.array_equal(colour_only[0], rgb)
+        assert np.array_equal(r.render(data, truth=False)[0], rgb)  # and again after a truth pass
     assert rgb.shape == (2, 80, 96, 3) and depth.shape == labels.shape == (2, 80, 96)
     assert set(np.unique(labels)) == {0, 1, 2, 3}
     cams = rig_cameras(model, data, cfg.camera_names, cfg.width, cfg.height)
