@@ -42,7 +42,7 @@ def cache_dir() -> Path:
 
 
 def cache_tactile_features(policy, data: dict[str, torch.Tensor], batch: int = 64) -> torch.Tensor:
-    """Frozen ViT features of every dataset frame (F, pads * D)."""
+    """Frozen ViT features of every dataset frame (F, pads * (D + 3)): pooled tokens, then pad totals."""
     enc = policy.tactile_encoder
     tac = data[TACTILE]
 

@@ -72,25 +72,35 @@ def train_and_evaluate(job: VariantJob) -> tuple[dict, dict]:
     return train_job(job), evaluate_variant(job.run_dir, job.dataset, job.train.eval_stride)
 
 
-# A variant's cost relative to a plain cloud policy's, from the stop-37 `make demo` log (1000 steps, one
-# core each): the RGB encoder adds ~0.7; a frozen ViT's feature pass over every frame ~0.35 (twice
-# with mirrored windows). Only the order of the jobs uses it.
-RGB_COST, TACTILE_PASS_COST = 0.7, 0.35
+# A variant's cost in plain training steps, from the stop-37 `make demo` log (one core each): a
+# step of the RGB encoder costs 1.7 (DP (RGB) 4:48 against DP (w/o OC) 2:49 for 1000 steps on
+# Stack); a frozen ViT's pass over the dataset costs ~0.16 steps per frame (Stack's 1080 frames
+# 26-27 s at 0.17 s a step, Weight Sort's 2160 frames 54-64 s at 0.16 s), twice with mirrored
+# windows. Only the order of the jobs uses it.
+RGB_STEP_COST, VIT_STEPS_PER_FRAME = 1.7, 0.16
 
 
-def longest_first(names: list[str], policy, train, task: str) -> list[str]:
+def dataset_frames(dataset: Path) -> int:
+    from ocra_train.windows import open_dataset
+
+    group, _ = open_dataset(dataset)
+    ends = group["meta/episode_ends"][...]
+    return int(ends[-1]) if len(ends) else 0
+
+
+def longest_first(names: list[str], policy, train, task: str, frames: int) -> list[str]:
     """The variants, the costliest first, so the last to start on a free core is a short one
     (Weight Sort's four on two cores: 8.1 min in the params' order). Ties keep the params' order,
     which puts Ours before Ours w/o fusion: the second reads the first's ViT features
     (ocra_train.tactile_features) instead of waiting on the same computation beside it."""
     from ocra_policy.config import variant_policy
 
-    passes = 2 if train.mirror_for(task) > 0 else 1
+    steps, passes = train.steps_for(task), (2 if train.mirror_for(task) > 0 else 1)
 
     def cost(name: str) -> float:
         p = variant_policy(policy, name)
         frozen_vit = p.tactile != "none" and not p.tactile_finetune
-        return 1.0 + RGB_COST * (p.obs == "rgb") + TACTILE_PASS_COST * passes * frozen_vit
+        return steps * (RGB_STEP_COST if p.obs == "rgb" else 1.0) + VIT_STEPS_PER_FRAME * frames * passes * frozen_vit
 
     return sorted(names, key=cost, reverse=True)
 
@@ -120,7 +130,7 @@ def run(task: str, dataset: Path, out_dir: Path, metrics_file: Path, plots: Path
     else:
         workers = min(train.workers or default_workers(), len(names))
         per_variant = dataclasses.replace(train, threads=train.threads or max(1, (os.cpu_count() or 1) // workers))
-        order = longest_first(names, policy, train, task)  # the results don't depend on the order
+        order = longest_first(names, policy, train, task, dataset_frames(dataset))  # results don't depend on it
         jobs = [VariantJob(Path(dataset), out_dir / name, policy, per_variant, task, name) for name in order]
         finished = run_map(train_and_evaluate, jobs, workers=workers, desc=f"train {task}: variants")
         by_name = dict(zip(order, finished))

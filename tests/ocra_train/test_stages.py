@@ -75,9 +75,14 @@ def test_variants_start_costliest_first_and_report_in_the_params_order(chain):
     from ocra_policy.config import VARIANTS
     from pipeline.config import load_section
 
-    policy, train = load_section("policy"), tiny_train_params(variants={"default": list(VARIANTS)})
-    order = train_stage.longest_first(list(VARIANTS), policy, train, "toy")
+    root, _, ds, *_ = chain
+    assert train_stage.dataset_frames(ds) == 64
+    policy = load_section("policy")
+    train = tiny_train_params(steps=1000, variants={"default": list(VARIANTS)})
+    order = train_stage.longest_first(list(VARIANTS), policy, train, "toy", frames=1080)
     assert sorted(order) == sorted(VARIANTS)
-    assert order.index("dp_rgb") < order.index("dp_wo_oc") and order[-1] in ("dp_wo_oc", "ours_wo_tactile")
+    assert order[0] == "dp_rgb" and order[-1] in ("dp_wo_oc", "ours_wo_tactile")
     # a tie keeps the params' order: Ours computes the ViT features that Ours w/o fusion then reads
     assert order.index("ours") < order.index("ours_wo_pretrain") < order.index("ours_wo_fusion")
+    # a dataset large enough makes the ViT's pass the costlier part
+    assert train_stage.longest_first(["dp_rgb", "ours"], policy, train, "toy", frames=10_000)[0] == "ours"

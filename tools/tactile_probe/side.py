@@ -25,7 +25,7 @@ from decision_check import decision_windows, episode_kinds  # noqa: E402
 
 def side_features(policy, batch, rows) -> dict[str, torch.Tensor]:
     from ocra_policy.models.tactile_encoder import prepare_force_fields
-    from ocra_policy.models.tactile_vit import pool_tokens
+    from ocra_policy.models.tactile_vit import TOKEN_POOLINGS, pool_tokens
     from ocra_policy.observation import TACTILE
 
     enc = policy.tactile_encoder
@@ -33,7 +33,7 @@ def side_features(policy, batch, rows) -> dict[str, torch.Tensor]:
     x, totals = prepare_force_fields(fields, policy.config.tactile_cell_mm, enc.vit.config)
     with torch.no_grad():
         tokens = enc.vit.eval().tokens(x.flatten(0, 1))
-    out = {p: pool_tokens(tokens, p).reshape(len(rows), -1) for p in ("mean", "grid4")}
+    out = {p: pool_tokens(tokens, p).reshape(len(rows), -1) for p in TOKEN_POOLINGS}
     out["totals"] = totals.reshape(len(rows), -1)
     return out
 
