@@ -31,6 +31,8 @@ tasks:
     release: set_down
   sweep:
     source: sim
+    # 40 tried in stop 39 (held-out push travel 0.72 -> 1.03, tools/carry_probe.py): val 6 of 20
+    # and 0 of 20 over two training runs against 4 of 20, so not taken (docs/status.md, stop 39)
     episodes: 16
     seed: 2000
     prompts: {manipulated: brown broom, context: [red block, white marker]}
@@ -148,7 +150,10 @@ simulate:
   fps: 20
   width: 224
   height: 224
-  duration_s: {}   # per task (or one number); a task not named here: its world's DURATION_S
+  # per task (or one number); a task not named here: its world's DURATION_S. Sweep at 8 s, 40
+  # demos (2 s of rest after the push, where 6 s leaves 0.25-0.5 s): 5 of 20 val trials against
+  # 6 of 20 at 6 s, not taken (docs/status.md, stop 39)
+  duration_s: {}
   physics_dt: 0.002
   fast_render: true
   distractors: [2, 3]

@@ -46,8 +46,11 @@ def simulation_key(task: str) -> str:
     # (every rig camera is recorded; `cameras` only picks those perception reads)
     for robot_side in ("params", "heading_period_deg", "rotation", "grasp", "release", "cameras", "picks"):
         spec.pop(robot_side)
+    simulate = asdict(load_section("simulate"))
+    if isinstance(simulate["duration_s"], dict):  # this task's length only: another's leaves it be
+        simulate["duration_s"] = {k: v for k, v in simulate["duration_s"].items() if k == task}
     return store.hash_params({"code": code_fingerprint("simulate"), "task": task, "spec": spec,
-                              "simulate": asdict(load_section("simulate")),
+                              "simulate": simulate,
                               "tactile_sensor": asdict(load_section("tactile_sensor"))})
 
 

@@ -77,6 +77,25 @@ def test_the_simulation_key_ignores_a_tasks_perception_params(tmp_path, monkeypa
     assert simulation_key("sweep") != before
 
 
+def test_the_simulation_key_holds_its_own_tasks_duration_only(tmp_path, monkeypatch):
+    """Another task's `simulate.duration_s` entry leaves a task's episodes reusable; its own
+    entry re-simulates them."""
+    from stages.simulate import simulation_key
+
+    monkeypatch.chdir(ROOT)
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+
+    def key(task: str, durations) -> str:
+        path = tmp_path / f"params_{len(list(tmp_path.iterdir()))}.yaml"
+        path.write_text(yaml.safe_dump({**params, "simulate": {**params["simulate"], "duration_s": durations}}))
+        monkeypatch.setenv("OCRA_PARAMS", str(path))
+        return simulation_key(task)
+
+    assert key("stack", {}) == key("stack", {"sweep": 8.0}) != key("stack", {"stack": 5.0})
+    assert key("sweep", {"sweep": 8.0}) != key("sweep", {"sweep": 7.0})
+    assert key("stack", 5.0) != key("stack", 6.0)  # one number for every task is every task's
+
+
 def test_a_tasks_cameras_are_read_in_rig_order_and_checked(tmp_path):
     from pipeline.tasks import perceived_cameras, task_spec
 
