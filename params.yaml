@@ -31,8 +31,8 @@ tasks:
     release: set_down
   sweep:
     source: sim
-    # 40 tried in stop 39 (held-out push travel 0.72 -> 1.03, tools/carry_probe.py): val 6 of 20
-    # and 0 of 20 over two training runs against 4 of 20, so not taken (docs/status.md, stop 39)
+    # 40 tried in stop 39 (held-out push travel 0.72 -> 1.03, tools/carry_probe.py): val 6, 4 and
+    # 0 of 20 over three training runs against 4 of 20, so not taken (docs/status.md, stop 39)
     episodes: 16
     seed: 2000
     prompts: {manipulated: brown broom, context: [red block, white marker]}
