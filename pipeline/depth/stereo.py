@@ -31,11 +31,112 @@ _SGBM_MODES = {"sgbm": cv2.STEREO_SGBM_MODE_SGBM, "sgbm_3way": cv2.STEREO_SGBM_M
                "hh": cv2.STEREO_SGBM_MODE_HH}
 
 
+# OpenCV's framing may enlarge the rectified images this much to keep the focal length; a
+# pair that needs more (strongly converging, or a baseline far out of the image planes) is
+# framed per view instead: at alpha=1 its focal length collapses (stack's converging preset:
+# 215 -> 21 px, one disparity = 2 cm of depth at 0.6 m)
+MAX_ENLARGE = 2.0
+# per-view framing: source rays further than this from the rectified axis are left out of
+# the rectified image (they would stretch it without bound; they get no depth)
+MAX_RAY_DEG = 60.0
+FRAMINGS = ("auto", "opencv", "per_view")
+
+
+def _rectification(cam_a: PinholeCamera, cam_b: PinholeCamera, T_b_a: np.ndarray, size, sp, framing: str):
+    """(R1, R2, P1, P2, rect_size, framing) for the pair, framing 'opencv' or 'per_view' (or
+    'auto': OpenCV's where it keeps the focal length within MAX_ENLARGE x and the views inside
+    their rectified images, else per view)."""
+
+    def rectify(rect_size):
+        return cv2.stereoRectify(
+            cam_a.K, cam_a.dist, cam_b.K, cam_b.dist, size, T_b_a[:3, :3], T_b_a[:3, 3:].copy(),
+            flags=cv2.CALIB_ZERO_DISPARITY, alpha=sp.rectify_alpha, newImageSize=rect_size)
+
+    R1, R2, P1, P2 = rectify(size)[:4]
+    f_source = min(cam_a.fx, cam_b.fx)
+    if framing not in FRAMINGS:
+        raise ValueError(f"stereo framing: expected one of {FRAMINGS}, got {framing!r}")
+    if framing == "auto" and sp.rectified_scale <= 0:
+        # OpenCV's framing unless it loses the focal length beyond what MAX_ENLARGE gives back,
+        # or it leaves a view mostly outside its rectified image (a degenerate solution)
+        keep_focal = f_source / P1[0, 0] if P1[0, 0] > 0 else np.inf
+        inside = min(_inside_fraction(c, R, P, size) for c, R, P in ((cam_a, R1, P1), (cam_b, R2, P2)))
+        framing = "opencv" if keep_focal <= MAX_ENLARGE and inside >= 0.5 else "per_view"
+    if framing == "per_view":
+        P1, P2, rect_size = _per_view_framing((cam_a, cam_b), (R1, R2), T_b_a, f_source, size)
+        return R1, R2, P1, P2, rect_size, framing
+    # keeping every source pixel (alpha=1) of a converging pair shrinks the focal length;
+    # enlarge the rectified image so it keeps the source's (at most MAX_ENLARGE x)
+    scale = sp.rectified_scale if sp.rectified_scale > 0 else float(np.clip(f_source / P1[0, 0], 1.0, MAX_ENLARGE))
+    rect_size = (int(round(size[0] * scale)), int(round(size[1] * scale)))
+    R1, R2, P1, P2 = rectify(rect_size)[:4]
+    return R1, R2, P1, P2, rect_size, "opencv"
+
+
+def _source_rays(cam: PinholeCamera, R: np.ndarray) -> np.ndarray:
+    """Rays of every 4th source pixel in the rectified camera frame (N, 3)."""
+    uv = pixel_grid(cam.width, cam.height)[::4, ::4].reshape(-1, 1, 2)
+    xy = cv2.undistortPoints(uv, cam.K, cam.dist).reshape(-1, 2)
+    return np.concatenate([xy, np.ones((len(xy), 1))], 1) @ R.T
+
+
+def _inside_fraction(cam: PinholeCamera, R: np.ndarray, P: np.ndarray, size) -> float:
+    """Fraction of the source pixels that land in front of and inside the rectified image."""
+    rays = _source_rays(cam, R)
+    front = rays[:, 2] > 1e-6
+    uv = rays[front, :2] / rays[front, 2:] * np.diag(P)[:2] + P[:2, 2]
+    inside = (uv >= -0.5).all(1) & (uv[:, 0] < size[0] - 0.5) & (uv[:, 1] < size[1] - 0.5)
+    return float(inside.sum() / len(rays))
+
+
+def _per_view_framing(cams, Rs, T_b_a: np.ndarray, f: float, size):
+    """Rectified projections at the source focal length f, each view framed on its own rays.
+
+    OpenCV gives both views one principal point (zero disparity at infinity) and, at alpha=1,
+    a focal length small enough to hold every source pixel of both. Here each view keeps its
+    own principal point along the baseline (so its rectified image holds its own rays), the
+    other axis is shared (rows must match) and cut to what both views see. The disparity
+    SGBM measures is then offset by the principal points' difference (StereoPair.disp_offset).
+    """
+    # camera b's centre in the rectified frame of a: the baseline, along x (or y) by construction
+    baseline = Rs[0] @ (-T_b_a[:3, :3].T @ T_b_a[:3, 3])
+    axis, other = (1, 0) if abs(baseline[1]) > abs(baseline[0]) else (0, 1)
+    lo, hi = [], []
+    for cam, R in zip(cams, Rs):
+        rays = _source_rays(cam, R)
+        keep = rays[:, 2] > np.cos(np.radians(MAX_RAY_DEG)) * np.linalg.norm(rays, axis=1)
+        if not keep.any():
+            raise DepthError("stereo: a camera looks away from the pair's rectified direction; "
+                             "choose another depth.stereo.pairs entry or depth.backend")
+        p = f * rays[keep, :2] / rays[keep, 2:]
+        lo.append(p.min(0))
+        hi.append(p.max(0))
+    lo, hi = np.array(lo), np.array(hi)
+    shared_lo, shared_hi = lo[:, other].max(), hi[:, other].min()
+    if shared_hi <= shared_lo:
+        raise DepthError("stereo: the two views share no rectified rows; they see different parts of the scene")
+    extent = np.zeros(2)
+    extent[axis] = (hi[:, axis] - lo[:, axis]).max()
+    extent[other] = shared_hi - shared_lo
+    # no larger than OpenCV's framing may grow: a wider view costs SGBM time in proportion
+    shrink = min(1.0, MAX_ENLARGE * size[0] / extent[0], MAX_ENLARGE * size[1] / extent[1])
+    f, lo, extent = f * shrink, lo * shrink, extent * shrink
+    rect_size = (int(math.ceil(extent[0])) + 1, int(math.ceil(extent[1])) + 1)
+    Ps = []
+    for i in range(2):
+        c = np.zeros(2)
+        c[axis] = math.ceil(-lo[i, axis])  # integer principal points: an integer disparity offset
+        c[other] = math.ceil(-shared_lo * shrink)
+        Ps.append(np.array([[f, 0, c[0], 0], [0, f, c[1], 0], [0, 0, 1, 0]], np.float64))
+    Ps[1][axis, 3] = -f * baseline[axis]  # as cv2.stereoRectify writes it: P2 = K [I | -c_b]
+    return Ps[0], Ps[1], rect_size
+
+
 class StereoPair:
     """Rectification and matching for cameras (a, b); `depth(img_a, img_b)` gives both views."""
 
     def __init__(self, names: tuple[str, str], cam_a: PinholeCamera, cam_b: PinholeCamera,
-                 params: DepthParams):
+                 params: DepthParams, framing: str = "auto"):
         self.names = names
         self.params = params
         sp = params.stereo
@@ -48,37 +149,37 @@ class StereoPair:
             raise DepthError(f"stereo pair {names[0]}/{names[1]}: camera centres {baseline * 1000:.2f} mm "
                              "apart in rig.json; stereo needs a baseline")
 
-        def rectify(rect_size):
-            return cv2.stereoRectify(
-                cam_a.K, cam_a.dist, cam_b.K, cam_b.dist, size, T_b_a[:3, :3], T_b_a[:3, 3:].copy(),
-                flags=cv2.CALIB_ZERO_DISPARITY, alpha=sp.rectify_alpha, newImageSize=rect_size)
-
-        scale = sp.rectified_scale
-        if scale <= 0:
-            # auto: keeping every source pixel (alpha=1) of a converging pair shrinks the focal
-            # length; enlarge the rectified image so it keeps the source's (at most 2x)
-            f_rect = rectify(size)[2][0, 0]
-            scale = float(np.clip(min(cam_a.fx, cam_b.fx) / f_rect, 1.0, 2.0))
-        rect_size = (int(round(size[0] * scale)), int(round(size[1] * scale)))
-        R1, R2, P1, P2, _Q, _, _ = rectify(rect_size)
+        R1, R2, P1, P2, rect_size, self.framing = _rectification(cam_a, cam_b, T_b_a, size, sp, framing)
         self.vertical = bool(abs(P2[1, 3]) > abs(P2[0, 3]))
         axis = 1 if self.vertical else 0
         # sign of the rectified offset says which view has the larger coordinate ("left")
         self.a_is_left = bool(P2[axis, 3] < 0)
         self.fB = abs(float(P2[axis, 3]))  # rectified focal length (px) x baseline (m)
-        self.rect_size = rect_size
-        self.rect_maps = [cv2.initUndistortRectifyMap(c.K, c.dist, R, P, rect_size, cv2.CV_16SC2)
-                          for c, R, P in ((cam_a, R1, P1), (cam_b, R2, P2))]
-        self.back_maps = [self._back_map(c, R, P) for c, R, P in ((cam_a, R1, P1), (cam_b, R2, P2))]
         d_min = max(0, int(math.floor(self.fB / params.max_depth_m)))
         d_max = int(math.ceil(self.fB / params.min_depth_m))
         self.min_disp = d_min
         self.num_disp = max(16, int(math.ceil((d_max - d_min) / 16)) * 16)
-        self.pad = self.min_disp + self.num_disp
+        # measured disparity = true disparity + offset, where the two views' principal points
+        # differ along the baseline (per-view framing; 0 with OpenCV's common principal point)
+        c_left = P1 if self.a_is_left else P2
+        c_right = P2 if self.a_is_left else P1
+        self.disp_offset = int(round(c_left[axis, 2] - c_right[axis, 2]))
+        if d_min + self.disp_offset < 0:
+            # SGBM leaves its last -minDisparity columns unmatched: move the left view's content
+            # over (a wider image) until no measured disparity is negative
+            shift = -(d_min + self.disp_offset)
+            c_left[axis, 2] += shift
+            rect_size = tuple(n + shift if i == axis else n for i, n in enumerate(rect_size))
+            self.disp_offset += shift
+        self.rect_size = rect_size
+        self.rect_maps = [cv2.initUndistortRectifyMap(c.K, c.dist, R, P, rect_size, cv2.CV_16SC2)
+                          for c, R, P in ((cam_a, R1, P1), (cam_b, R2, P2))]
+        self.back_maps = [self._back_map(c, R, P) for c, R, P in ((cam_a, R1, P1), (cam_b, R2, P2))]
+        self.pad = self.min_disp + self.disp_offset + self.num_disp
         cn = 3 if sp.colour else 1
         bs = sp.block_size
         self.matcher = cv2.StereoSGBM_create(
-            minDisparity=self.min_disp, numDisparities=self.num_disp, blockSize=bs,
+            minDisparity=self.min_disp + self.disp_offset, numDisparities=self.num_disp, blockSize=bs,
             P1=sp.p1_scale * cn * bs * bs, P2=sp.p2_scale * cn * bs * bs, disp12MaxDiff=-1,
             preFilterCap=sp.pre_filter_cap, uniquenessRatio=sp.uniqueness_ratio,
             speckleWindowSize=sp.speckle_window, speckleRange=sp.speckle_range,
@@ -104,12 +205,14 @@ class StereoPair:
         return np.ascontiguousarray(out.transpose(1, 0, 2)) if self.vertical else out
 
     def _match(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        """Disparity (px, float32, <= 0 invalid) for every pixel of `left`."""
+        """True disparity (px, float32, <= 0 invalid) for every pixel of `left`."""
         if not self.params.stereo.colour:  # grey: ~1.5x faster SGBM, blurrier object rims
             left, right = cv2.cvtColor(left, cv2.COLOR_RGB2GRAY), cv2.cvtColor(right, cv2.COLOR_RGB2GRAY)
         pad = ((0, 0), (self.pad, 0)) + (((0, 0),) if left.ndim == 3 else ())
         raw = self.matcher.compute(np.pad(left, pad, mode="edge"), np.pad(right, pad, mode="edge"))
         disp = raw[:, self.pad:].astype(np.float32) / 16.0  # SGBM: fixed point, 4 fractional bits
+        if self.disp_offset:
+            disp -= self.disp_offset
         disp[disp < max(self.min_disp, 0.5)] = 0
         return disp
 
@@ -117,7 +220,7 @@ class StereoPair:
         """Disagreement |d_l(u) - d_r(u - d_l)| per left pixel (inf where no partner)."""
         h, w = d_left.shape
         u = np.arange(w, dtype=np.float32)[None, :]
-        partner = np.rint(u - d_left).astype(np.int64)
+        partner = np.rint(u - (d_left + self.disp_offset)).astype(np.int64)
         ok = (d_left > 0) & (partner >= 0) & (partner < w)
         rows = np.broadcast_to(np.arange(h)[:, None], (h, w))
         diff = np.full((h, w), np.inf, np.float32)

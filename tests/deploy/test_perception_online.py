@@ -66,9 +66,10 @@ def test_skipping_the_scene_cloud_leaves_the_object_cloud_as_it_was():
     np.testing.assert_array_equal(lean.labels, full.labels)
 
 
-def test_sensor_depth_online_sees_the_cup_where_stereo_cannot():
-    """A camera moved far from its partner: the pair no longer rectifies, so stereo gives no
-    depth on the cup; the depth cameras' own frames (depth.backend=sensor) still place it."""
+def test_sensor_depth_and_per_view_stereo_online_place_the_cup_in_a_novel_view():
+    """A camera moved far from its partner (the paper's novel view): OpenCV's rectification of
+    the pair holds no source pixel, so stereo framed per view (pipeline.depth.stereo) does the
+    matching; the depth cameras' own frames (depth.backend=sensor) place the cup too."""
     from dataclasses import replace
 
     import pytest
@@ -100,9 +101,13 @@ def test_sensor_depth_online_sees_the_cup_where_stereo_cannot():
             OnlinePerception(rig, w.scene.prompts, depth_params=replace(DepthParams(), backend="vggt"))
     finally:
         w.close()
-    assert not stereo.visible and sensed.visible
+    assert stereo.visible and sensed.visible
     # the cup's points sit on the cup: within its radius (33 mm) and height of its centre
     assert np.linalg.norm(np.median(sensed.manipulated, axis=0)[:2] - cup[:2]) < 0.03
+    # stereo: 43 points against the sensor's 512, and in this scene the cup starts partly
+    # outside the novel view; its median lands 32 mm off the centre (on the cup's visible
+    # side, 33 mm), where OpenCV's framing gave no point at all
+    assert np.linalg.norm(np.median(stereo.manipulated, axis=0)[:2] - cup[:2]) < 0.045
     assert all(d.dtype == np.float32 and 0.3 < np.median(d[d > 0]) < 1.5 for d in depths.values())
 
 

@@ -248,3 +248,50 @@ def test_depth_stage_writes_artifacts_and_metrics(tmp_path):
     before = read_manifest(out / "000000.zarr")
     again = depth_stage.run(task_dir, out, params, workers=1)  # fresh: skipped, same metrics
     assert read_manifest(out / "000000.zarr") == before and again == metrics
+
+
+# cam0 of the parallel pair, and cam1 turned in (the sim's `converging` preset, 40 cm apart)
+# or the paper's novel view (56 cm apart, lower and 40 deg to the side, another lens)
+CONVERGING_RIGS = {
+    "turned_in": ((-0.10, -0.52, 0.45), (-0.10, 0.03, 0.0), 55.0, (0.30, -0.50, 0.45), (0.0, 0.03, 0.0), 50.0),
+    "novel_view": ((-0.10, -0.52, 0.45), (-0.10, 0.03, 0.0), 55.0, (0.40, -0.32, 0.30), (0.10, 0.02, 0.02), 40.0),
+}
+
+
+def _converging_pair(name: str) -> list[PinholeCamera]:
+    p0, l0, f0, p1, l1, f1 = CONVERGING_RIGS[name]
+    poses = ((p0, l0, f0), (p1, l1, f1))
+    return [PinholeCamera.from_fovy(f, 224, 224, T_world_cam=look_at(p, lk)) for p, lk, f in poses]
+
+
+@pytest.mark.parametrize("rig", sorted(CONVERGING_RIGS))
+def test_strongly_converging_pairs_are_framed_per_view_at_the_source_focal_length(rig):
+    cams = _converging_pair(rig)
+    views = [render_scene(c, (0.0, 0.05, 0.05)) for c in cams]
+    pair = StereoPair(("cam0", "cam1"), cams[0], cams[1], _stereo_params())
+    assert pair.framing == "per_view"
+    baseline = np.linalg.norm(cams[0].T_world_cam[:3, 3] - cams[1].T_world_cam[:3, 3])
+    # OpenCV's framing of these pairs: f x B of 17 px m (a disparity is 2 cm at 0.6 m) or a
+    # rectified view with no source pixel; per view it keeps the narrower lens' focal length
+    assert pair.fB == pytest.approx(min(c.fx for c in cams) * baseline, rel=1e-6)
+    opencv = StereoPair(("cam0", "cam1"), cams[0], cams[1], _stereo_params(), framing="opencv")
+    assert opencv.fB < 0.25 * pair.fB or opencv.fB > 4 * pair.fB
+    for (z, conf), (_, truth, label) in zip(pair.depth(views[0][0], views[1][0]), views):
+        box = (label == 1) & (z > 0)
+        assert box.sum() > 0.25 * (label == 1).sum()  # 0.13-0.15 while SGBM left its last columns unmatched
+        assert np.median(np.abs(z - truth)[box]) < 2.5e-3
+        assert np.all(conf[z > 0] > 0)
+
+
+def test_a_parallel_pair_keeps_opencvs_framing_and_per_view_framing_agrees_on_it():
+    rig = make_rig()
+    cams = list(rig.cameras.values())
+    views = [render_scene(c, (0.0, 0.05, 0.05)) for c in cams]
+    auto = StereoPair(("cam0", "cam1"), cams[0], cams[1], _stereo_params())
+    assert auto.framing == "opencv" and auto.disp_offset == 0  # the recorded artifacts stay as they were
+    per_view = StereoPair(("cam0", "cam1"), cams[0], cams[1], _stereo_params(), framing="per_view")
+    for (z, _), (_, truth, _) in zip(per_view.depth(views[0][0], views[1][0]), views):
+        m = depth_metrics(z, truth)
+        assert m["valid_fraction"] > 0.55 and m["median_abs_err_mm"] < 3.0, m
+    with pytest.raises(ValueError, match="framing"):
+        StereoPair(("cam0", "cam1"), cams[0], cams[1], _stereo_params(), framing="wide")
