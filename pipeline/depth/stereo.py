@@ -11,7 +11,11 @@ Why each piece:
 - both images are padded on the left by the largest disparity: SGBM otherwise marks the
   first min+num disparities columns invalid, which at 224 px would drop half the image;
 - vertical pairs (one camera above the other) are handled by transposing the rectified
-  images, so SGBM always searches along rows.
+  images, so SGBM always searches along rows;
+- a pair OpenCV's framing can't serve (strongly converging, or a baseline far out of the image
+  planes: the focal length collapses, or a view falls outside its rectified image) is framed
+  per view at the source focal length, each view with its own principal point along the
+  baseline; SGBM then searches a known disparity offset (`_per_view_framing`).
 """
 
 from __future__ import annotations
@@ -161,14 +165,14 @@ class StereoPair:
         self.num_disp = max(16, int(math.ceil((d_max - d_min) / 16)) * 16)
         # measured disparity = true disparity + offset, where the two views' principal points
         # differ along the baseline (per-view framing; 0 with OpenCV's common principal point)
-        c_left = P1 if self.a_is_left else P2
-        c_right = P2 if self.a_is_left else P1
-        self.disp_offset = int(round(c_left[axis, 2] - c_right[axis, 2]))
+        P_left = P1 if self.a_is_left else P2
+        P_right = P2 if self.a_is_left else P1
+        self.disp_offset = int(round(P_left[axis, 2] - P_right[axis, 2]))
         if d_min + self.disp_offset < 0:
             # SGBM leaves its last -minDisparity columns unmatched: move the left view's content
             # over (a wider image) until no measured disparity is negative
             shift = -(d_min + self.disp_offset)
-            c_left[axis, 2] += shift
+            P_left[axis, 2] += shift
             rect_size = tuple(n + shift if i == axis else n for i, n in enumerate(rect_size))
             self.disp_offset += shift
         self.rect_size = rect_size
