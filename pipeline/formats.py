@@ -1,6 +1,8 @@
 """ocra's input contract: the raw episode format a camera rig (or the simulator) writes.
 
     <root>/<task>/rig.json                    calibrated rig, shared by the task's episodes
+    <root>/<task>/episodes/<id>/rig.json      optional: this episode's own calibration (same camera
+                                              and pad names), e.g. the simulator's randomised rigs
     <root>/<task>/episodes/<id>/meta.json     one demonstration
     <root>/<task>/episodes/<id>/<camera>.mp4  synchronized RGB, one file per camera in rig.json
     <root>/<task>/episodes/<id>/depth.zarr    optional sensor depth, uint16 mm, (camera, T, H, W)
@@ -167,6 +169,26 @@ def read_rig(task_dir: str | os.PathLike) -> Rig:
     return rig_from_dict(_read_json(path, "rig file (the task's calibration)"), str(path))
 
 
+def read_episode_rig(ep_dir: str | os.PathLike) -> Rig:
+    """The rig an episode was recorded with: its own rig.json when it has one, else the task's.
+
+    An episode's own rig must name the task rig's cameras and pads: every stage and the policy's
+    inputs address streams by those names, whatever the rig's poses and intrinsics."""
+    ep_dir = Path(ep_dir)
+    task_dir = ep_dir.parent.parent
+    task = read_rig(task_dir)
+    own = ep_dir / "rig.json"
+    if not own.is_file():
+        return task
+    rig = rig_from_dict(_read_json(own, "rig file (the episode's calibration)"), str(own))
+    for what, mine, theirs in (("cameras", rig.cameras, task.cameras), ("tactile_pads", rig.tactile_pads,
+                                                                         task.tactile_pads)):
+        if list(mine) != list(theirs):
+            raise FormatError(f"{own}: {what} are {list(mine)}, the task's {task_dir / 'rig.json'} names "
+                              f"{list(theirs)}; an episode's own rig keeps the task's names (and order)")
+    return rig
+
+
 # ----------------------------------------------------------------------------- episode meta
 
 
@@ -263,6 +285,15 @@ class Episode:
         return self.dir / f"{camera}.mp4"
 
     @property
+    def rig_path(self) -> Path:
+        """The calibration this episode was recorded with: its own rig.json, else the task's."""
+        own = self.dir / "rig.json"
+        return own if own.is_file() else self.task_dir / "rig.json"
+
+    def rig(self) -> Rig:
+        return read_episode_rig(self.dir)
+
+    @property
     def sensor_depth_path(self) -> Path:
         return self.dir / SENSOR_DEPTH_FILE
 
@@ -308,6 +339,12 @@ def write_json_atomic(path: str | os.PathLike, data: dict) -> None:
 def write_rig(task_dir: str | os.PathLike, rig: Rig) -> None:
     Path(task_dir).mkdir(parents=True, exist_ok=True)
     write_json_atomic(Path(task_dir) / "rig.json", rig.to_dict())
+
+
+def write_episode_rig(episode_dir: str | os.PathLike, rig: Rig) -> None:
+    """An episode's own calibration (read_episode_rig), beside its meta.json."""
+    Path(episode_dir).mkdir(parents=True, exist_ok=True)
+    write_json_atomic(Path(episode_dir) / "rig.json", rig.to_dict())
 
 
 def write_meta(episode_dir: str | os.PathLike, meta: EpisodeMeta) -> None:

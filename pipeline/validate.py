@@ -83,6 +83,12 @@ def validate_episode(ep: Episode, rig: Rig | None, report: Report) -> None:
         )
     if rig is None:
         return
+    if (ep.dir / "rig.json").is_file():  # the episode's own calibration: the task's names, its own poses
+        try:
+            rig = ep.rig()
+        except FormatError as e:
+            report.problems.append(str(e))
+            return
     counts = {}
     for cam_name, cam in rig.cameras.items():
         vp = ep.video_path(cam_name)

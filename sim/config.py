@@ -12,6 +12,7 @@ Every field has a default, so an empty (or missing) section is valid::
       #   cam1: {pos: [0.10, -0.52, 0.45], lookat: [0.10, 0.03, 0.0], fovy_deg: 55}
       sensor_depth: {noise_std_mm_at_1m: 2.5}
       demonstrator: {speed_scale: [0.9, 1.25], tremor_mm: [0.5, 1.2]}
+      randomise: {rig: true, lights: true, textures: true}   # per episode; all off by default
 
 World frame (= rig frame): origin at the centre of the table top, z up, y away from the
 cameras (toward the demonstrator), x to the cameras' right. Metres, degrees only where the
@@ -79,6 +80,42 @@ def _converging_rig() -> dict[str, CameraPose]:
 # `simulate.rig`: named camera rigs, so a stage's metrics can be compared across rigs by
 # switching one param (docs/sim.md "Rig presets")
 RIG_PRESETS = {"parallel": _parallel_rig, "converging": _converging_rig}
+
+
+@dataclass(frozen=True)
+class RandomiseConfig:
+    """Per-episode draws of the camera rig and the look (sim/randomise.py, docs/sim.md
+    "Randomised scenes"). Off by default: the episodes of a task then share one rig and one look.
+
+    With ``rig`` on, every episode gets its own cameras around the table, each looking at the
+    workspace from its own azimuth, elevation and distance (episodes/<id>/rig.json); the task's
+    rig.json keeps the nominal rig (the one the robot's evaluation uses)."""
+
+    rig: bool = False
+    lights: bool = False  # the key light's place, brightness and colour, the fill and the ambient
+    textures: bool = False  # the table's, floor's and wall's colours, the table's texture scale and marks
+    separation_deg: tuple[float, float] = (10.0, 50.0)  # azimuth between cam0 and cam1, seen from the table
+    azimuth_deg: tuple[float, float] = (-20.0, 20.0)  # the rig's middle (0: straight in front, -y)
+    elevation_deg: tuple[float, float] = (30.0, 50.0)  # per camera, above the table's plane
+    distance_m: tuple[float, float] = (0.6, 0.8)  # per camera, to its look-at point
+    fovy_deg: tuple[float, float] = (48.0, 60.0)
+    lookat_jitter_m: float = 0.05  # each camera's look-at point, around the workspace's centre
+
+    def __post_init__(self) -> None:
+        _check_range("randomise.separation_deg", self.separation_deg, 1.0)
+        _check_range("randomise.azimuth_deg", self.azimuth_deg, -80.0)
+        _check_range("randomise.elevation_deg", self.elevation_deg, 10.0)
+        _check_range("randomise.distance_m", self.distance_m, 0.3)
+        _check_range("randomise.fovy_deg", self.fovy_deg, 20.0)
+        if self.separation_deg[1] > 90 or self.azimuth_deg[1] > 80 or self.elevation_deg[1] > 80:
+            raise ValueError("randomise: separation_deg <= 90, azimuth_deg within +-80 and elevation_deg <= 80 "
+                             "(beyond, a camera no longer sees the workspace from the demonstrator's far side)")
+        if self.fovy_deg[1] > 100 or not 0 <= self.lookat_jitter_m <= 0.2:
+            raise ValueError("randomise: fovy_deg <= 100 and lookat_jitter_m in [0, 0.2]")
+
+    @property
+    def any(self) -> bool:
+        return self.rig or self.lights or self.textures
 
 
 @dataclass(frozen=True)
@@ -172,6 +209,7 @@ class SimConfig:
     cameras: dict[str, CameraPose] = field(default_factory=dict)
     sensor_depth: SensorDepthConfig = field(default_factory=SensorDepthConfig)
     demonstrator: DemoStyleConfig = field(default_factory=DemoStyleConfig)
+    randomise: RandomiseConfig = field(default_factory=RandomiseConfig)
     # Weight Sort's white tray: on the left (x < 0) of the table, the right, or either (drawn
     # per scene). A sorting station keeps its bins in place; with `random` the goal is the
     # tray whose colour the weight names, a visual binding on top of the touch

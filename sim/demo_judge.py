@@ -23,6 +23,7 @@ import numpy as np
 from sim.config import SimConfig
 from sim.contacts import PadForceReader
 from sim.demos import SETTLE_S, _build
+from sim.randomise import randomised
 from sim.judge import Trial, TrialLog
 from sim.tasks import world_for
 from sim.trial_recorder import TrialRecorder
@@ -32,9 +33,9 @@ def judge_demonstration(task: str, index: int, seed: int, cfg: SimConfig | None 
                         world: str | None = None, keep_log: bool = False) -> dict[str, Any]:
     """The world's judge on demonstration ``index`` (seed ``seed``), plus its ``seed``
     (``keep_log``: and the world's own series, ``log_extra``, e.g. Pour's water per frame)."""
-    cfg = cfg or SimConfig()
+    cfg, look, _ = randomised(cfg or SimConfig(), seed)  # the scene the simulate stage records
     w = world_for(task, world=world)
-    scene, model, data, rngs = _build(task, index, seed, cfg, "demonstrator", w)
+    scene, model, data, rngs = _build(task, index, seed, cfg, "demonstrator", w, look)
     n_frames = cfg.n_frames(task, w.duration_s)
     recorder = TrialRecorder(model, scene, w, TrialLog(cup_start=np.eye(4), context_start=np.zeros((0, 4, 4))))
     pads = PadForceReader(model, scene.gripper.pad_geoms, scene.gripper.pad_sites, recorder.geom_obj)

@@ -46,12 +46,13 @@ import numpy as np  # noqa: E402
 
 from pipeline.formats import (  # noqa: E402
     PAD_NAMES, SENSOR_DEPTH_FILE, TRUTH_DIR, TRUTH_FILE, TRUTH_SCHEMA, EpisodeMeta, Rig, TactilePad,
-    episode_id, write_meta, write_rig)
+    episode_id, write_episode_rig, write_meta, write_rig)
 from pipeline.store import atomic_path, clean_stale_temporaries, write_zarr  # noqa: E402
 from pipeline.video import write_video  # noqa: E402
 from sim.config import SimConfig  # noqa: E402
 from sim.contacts import PadForceReader  # noqa: E402
 from sim.render import RigRenderer, rig_cameras  # noqa: E402
+from sim.randomise import Look, randomised  # noqa: E402
 from sim.scenes import Scene, build_scene  # noqa: E402
 from sim.sensor_depth import degrade_depth  # noqa: E402
 from sim.tasks import World, world_for  # noqa: E402
@@ -136,12 +137,14 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
-def _build(task: str, index: int, seed: int, cfg: SimConfig, gripper: str, world: World | None = None):
+def _build(task: str, index: int, seed: int, cfg: SimConfig, gripper: str, world: World | None = None,
+           look: Look | None = None):
+    """The episode's scene, model, data and seed streams; ``cfg`` and ``look``: from ``randomised``."""
     world = world or world_for(task)
     root = np.random.SeedSequence(seed)
     scene_ss, demo_ss, sensor_ss, hook_ss, video_ss = root.spawn(5)
     scene = build_scene(task, np.random.default_rng(scene_ss), cfg, gripper, world.episode_variant(index),
-                        world=world.name)
+                        world=world.name, look=look)
     model = mujoco.MjModel.from_xml_string(scene.xml)
     model.opt.timestep = cfg.timestep
     data = mujoco.MjData(model)
@@ -153,7 +156,8 @@ def _build(task: str, index: int, seed: int, cfg: SimConfig, gripper: str, world
 
 def task_rig(task: str, cfg: SimConfig | None = None, tactile_pads: dict[str, TactilePad] | None = None,
              world: str | None = None) -> Rig:
-    """The task's rig (cameras are fixed by cfg; every episode shares them)."""
+    """The task's rig: cfg's cameras (with `randomise.rig`, the nominal rig; each episode then has
+    its own rig.json as well)."""
     cfg = cfg or SimConfig()
     _, model, data, _ = _build(task, 0, 0, cfg, "demonstrator", world_for(task, world=world))
     cams = rig_cameras(model, data, cfg.camera_names, cfg.width, cfg.height)
@@ -247,11 +251,14 @@ def _record(ctx: EpisodeContext, demo, pads: PadForceReader, hooks: list, rngs: 
 
 
 def _write(ep_dir: Path, ctx: EpisodeContext, rec: _Recording, truth_attrs: dict, extra: dict,
-           hooks: list, video_rng: np.random.Generator) -> None:
-    """The episode folder, atomically: videos, sensor depth, truth, the hooks' files, meta."""
+           hooks: list, video_rng: np.random.Generator, own_rig: Rig | None = None) -> None:
+    """The episode folder, atomically: videos, sensor depth, truth, the hooks' files, meta (and
+    the episode's own rig.json when it has one)."""
     cfg, cams = ctx.cfg, ctx.rig.cameras
     with atomic_path(ep_dir) as tmp:
         tmp.mkdir(parents=True)
+        if own_rig is not None:
+            write_episode_rig(tmp, own_rig)
         video_rgb = rec.rgb
         if cfg.video.rgb_noise_std > 0:
             noise = video_rng.normal(0, cfg.video.rgb_noise_std, rec.rgb.shape)
@@ -283,9 +290,10 @@ def generate_episode(task: str, index: int, seed: int, out_task_dir: str | os.Pa
     Returns a summary: episode id, n_frames, success (the world's outcome of the final poses),
     seconds, the scene's extra (e.g. weight_sort's weight class)."""
     t_start = time.perf_counter()
-    cfg = cfg or SimConfig()
+    nominal = cfg or SimConfig()
+    cfg, look, drawn = randomised(nominal, seed)
     w = world_for(task, world=world)
-    scene, model, data, rngs = _build(task, index, seed, cfg, gripper, w)
+    scene, model, data, rngs = _build(task, index, seed, cfg, gripper, w, look)
     n_frames = cfg.n_frames(task, w.duration_s)
     obj_bodies = [model.body(o.body).id for o in scene.objects]
     geom_obj = {g: k for k, b in enumerate(obj_bodies) for g in range(model.ngeom) if model.geom_bodyid[g] == b}
@@ -302,6 +310,8 @@ def generate_episode(task: str, index: int, seed: int, out_task_dir: str | os.Pa
     result = w.outcome(scene, rec.obj_poses[-1], state=(model, data))
     extra = dict(scene.extra)
     extra["demo_success"] = bool(result["success"])
+    if drawn:
+        extra["randomised"] = drawn
     truth_attrs = {
         "schema": TRUTH_SCHEMA, "cameras": list(cams), "pads": list(PAD_NAMES), "objects": objects_attrs,
         "fps": cfg.fps, "timestep": cfg.timestep, "gripper": scene.gripper.kind,
@@ -310,9 +320,12 @@ def generate_episode(task: str, index: int, seed: int, out_task_dir: str | os.Pa
         "distractors": scene.distractors,
     }
     if not (Path(out_task_dir) / "rig.json").exists():  # a standalone call: make the folder complete
-        write_rig(out_task_dir, rig)
+        write_rig(out_task_dir, task_rig(task, nominal, world=w.name) if cfg.randomise.rig else rig)
+    own_rig = None
+    if cfg.randomise.rig:  # the episode's own cameras; the task's pads
+        own_rig = Rig(cameras=cams, tactile_pads=_hook_pads(hooks), T_world_robot_base=np.eye(4))
     _write(Path(out_task_dir) / "episodes" / episode_id(index), ctx, rec, truth_attrs, extra, active_hooks,
-           rngs["video"])
+           rngs["video"], own_rig)
     return {
         "episode": episode_id(index), "seed": int(seed), "n_frames": n_frames,
         "success": bool(result["success"]), "extra": dict(scene.extra),
@@ -346,10 +359,7 @@ def generate_task(task: str, n_episodes: int, seed: int = 0, out_root: str | os.
     from pipeline.executor import run_map
 
     task_dir = Path(out_root) / task
-    pads: dict[str, TactilePad] = {}
-    for h in hooks:
-        pads.update(getattr(h, "tactile_pads", None) or {})
-    write_rig(task_dir, task_rig(task, cfg, pads, world))
+    write_rig(task_dir, task_rig(task, cfg, _hook_pads(hooks), world))
     ep_root = task_dir / "episodes"
     ep_root.mkdir(parents=True, exist_ok=True)
     clean_stale_temporaries(ep_root)
@@ -360,6 +370,10 @@ def generate_task(task: str, n_episodes: int, seed: int = 0, out_root: str | os.
     jobs = [(task, i, seed + i, str(task_dir), cfg, tuple(hooks), gripper, world) for i in range(n_episodes)
             if i not in keep]
     return run_map(_episode_job, jobs, workers=workers, desc=f"simulate {task}")
+
+
+def _hook_pads(hooks: Sequence[HookFactory]) -> dict[str, TactilePad]:
+    return {name: pad for h in hooks for name, pad in (getattr(h, "tactile_pads", None) or {}).items()}
 
 
 def _is_sim_episode(p: Path) -> bool:

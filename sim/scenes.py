@@ -26,6 +26,7 @@ from sim.clutter import (DISTRACTOR_COLOURS, FLOOR_Z, TABLE_CENTRE_Y, TABLE_HALF
                          look_xyaxes, yaw_quat)
 from sim.config import SimConfig
 from sim.grippers import GripperParts, GripperSpec, demonstrator_gripper
+from sim.randomise import Look
 from sim.robot_gripper import robot_gripper
 
 # The gripper builders (``build_scene(..., gripper=)``): the demonstrator's hand-held tool
@@ -108,20 +109,30 @@ class Scene:
 # --------------------------------------------------------------------------- shared pieces
 
 
-def _room_assets(rng: np.random.Generator) -> str:
+def _room_assets(rng: np.random.Generator, look: Look | None = None) -> str:
+    look = look or Look()
     tint = 1.0 + 0.06 * (rng.random(3) - 0.5)
-    wood1 = np.clip(np.array([0.62, 0.52, 0.40]) * tint, 0, 1)
+    wood1 = np.clip(np.array(look.table_rgb or [0.62, 0.52, 0.40]) * tint, 0, 1)
     wood2 = np.clip(wood1 * 0.93, 0, 1)
     mark = np.clip(wood1 * 0.72, 0, 1)
     wall = 0.72 + 0.1 * rng.random()
+    wall = look.wall if look.wall is not None else wall
+    # 48 texels a tile at 7 tiles a metre; a randomised scale keeps the texels per metre
+    repeat = look.table_repeat or 7
+    table_px = int(round(48 * 7 / repeat))
+    marks = look.table_marks if look.table_marks is not None else 0.16
+    floor, floor_mark = 'rgb1=".36 .37 .39" rgb2=".30 .31 .33"', 'markrgb=".45 .45 .46"'
+    if look.floor_rgb is not None:
+        f1 = np.array(look.floor_rgb)
+        floor, floor_mark = f'rgb1="{_f(*f1)}" rgb2="{_f(*(f1 * 0.84))}"', f'markrgb="{_f(*np.clip(f1 * 1.24, 0, 1))}"'
     return f"""
     <texture name="tex_table" type="2d" builtin="checker" rgb1="{_f(*wood1)}" rgb2="{_f(*wood2)}"
-             mark="random" random="0.16" markrgb="{_f(*mark)}" width="48" height="48"/>
-    <material name="mat_table" texture="tex_table" texrepeat="7 7" texuniform="true"
+             mark="random" random="{marks:.6g}" markrgb="{_f(*mark)}" width="{table_px}" height="{table_px}"/>
+    <material name="mat_table" texture="tex_table" texrepeat="{repeat} {repeat}" texuniform="true"
               specular="0.15" shininess="0.2"/>
     <material name="mat_table_edge" rgba="{_f(*(wood1 * 0.7), 1)}"/>
-    <texture name="tex_floor" type="2d" builtin="checker" rgb1=".36 .37 .39" rgb2=".30 .31 .33"
-             mark="random" random="0.05" markrgb=".45 .45 .46" width="64" height="64"/>
+    <texture name="tex_floor" type="2d" builtin="checker" {floor}
+             mark="random" random="0.05" {floor_mark} width="64" height="64"/>
     <material name="mat_floor" texture="tex_floor" texrepeat="2 2" texuniform="true" specular="0.05"/>
     <texture name="tex_wall" type="2d" builtin="flat" rgb1="{_f(wall, wall * 0.98, wall * 0.94)}"
              mark="random" random="0.04" markrgb="{_f(wall * 0.9, wall * 0.88, wall * 0.85)}"
@@ -139,9 +150,14 @@ def _room_assets(rng: np.random.Generator) -> str:
         for name, rgba in DISTRACTOR_COLOURS.items())
 
 
-def _room_body(rng: np.random.Generator) -> str:
+def _room_body(rng: np.random.Generator, look: Look | None = None) -> str:
+    look = look or Look()
     key = 0.55 + 0.15 * rng.random()
     kx, ky = 0.5 * (rng.random() - 0.5), 0.3 * (rng.random() - 0.5)
+    key_pos = look.key_pos or (0.35 + kx, -0.35 + ky, 1.6)
+    key_dir = (-0.22, 0.25, -1) if look.key_pos is None else np.subtract((0.0, TABLE_CENTRE_Y, 0.0), key_pos)
+    key_rgb = look.key_rgb or (key, key, key * 0.97)
+    fill_rgb = ".22 .22 .24" if look.fill is None else _f(look.fill, look.fill, look.fill * 1.09)
     tx, ty, tz = TABLE_HALF
     legs = "".join(
         f'<geom type="box" size="0.025 0.025 {_f((-FLOOR_Z - 2 * tz) / 2)}" '
@@ -149,11 +165,11 @@ def _room_body(rng: np.random.Generator) -> str:
         f'material="mat_table_edge"/>'
         for sx in (-1, 1) for sy in (-1, 1))
     return f"""
-    <light name="key" type="spot" pos="{_f(0.35 + kx, -0.35 + ky, 1.6)}" dir="{_f(-0.22, 0.25, -1)}"
-           diffuse="{_f(key, key, key * 0.97)}" specular=".25 .25 .25" cutoff="60" exponent="2"
+    <light name="key" type="spot" pos="{_f(*key_pos)}" dir="{_f(*key_dir)}"
+           diffuse="{_f(*key_rgb)}" specular=".25 .25 .25" cutoff="60" exponent="2"
            castshadow="true"/>
     <light name="fill" type="directional" pos="-0.6 0.2 1.5" dir="0.35 -0.15 -1"
-           diffuse=".22 .22 .24" specular="0 0 0" castshadow="false"/>
+           diffuse="{fill_rgb}" specular="0 0 0" castshadow="false"/>
     <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 {FLOOR_Z}" material="mat_floor"/>
     <geom name="wall_back" type="box" size="3 0.02 1.5" pos="0 1.25 {FLOOR_Z + 1.5}" material="mat_wall"/>
     <geom name="wall_left" type="box" size="0.02 3 1.5" pos="-1.6 0 {FLOOR_Z + 1.5}" material="mat_wall"/>
@@ -229,10 +245,13 @@ def hand_start_pose(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
 
 
 def build_scene(task: str, rng: np.random.Generator, cfg: SimConfig | None = None,
-                gripper: str = "demonstrator", variant: str | None = None, world: str | None = None) -> Scene:
+                gripper: str = "demonstrator", variant: str | None = None, world: str | None = None,
+                look: Look | None = None) -> Scene:
     """A randomised scene of ``task``'s world (``world``, else params.yaml's tasks.<task>.world,
     else the task's name). ``variant`` picks a world's scene variant (weight_sort: "empty" |
-    "weighted"; None: the world draws it). ``gripper`` picks the gripper builder."""
+    "weighted"; None: the world draws it). ``gripper`` picks the gripper builder. ``look``: the
+    lights and textures that override the room's (sim/randomise.py); the scene's own draws from
+    ``rng`` are the same with or without it."""
     from sim.tasks import world_for
 
     cfg = cfg or SimConfig()
@@ -245,8 +264,8 @@ def build_scene(task: str, rng: np.random.Generator, cfg: SimConfig | None = Non
     distract_xml, distract_info = distractors(rng, Occupancy(), layout.keepout, n_distract, cfg)
     start_pos, start_quat = hand_start_pose(rng)
     parts: GripperParts = GRIPPERS[gripper](rng, start_pos, start_quat)
-    xml = _assemble(task, cfg, _room_assets(rng) + w.assets, _room_body(rng), layout.objects_xml,
-                    distract_xml, parts, layout.enable_flags)
+    xml = _assemble(task, cfg, _room_assets(rng, look) + w.assets, _room_body(rng, look), layout.objects_xml,
+                    distract_xml, parts, layout.enable_flags, look)
     return Scene(task=task, xml=xml, objects=layout.objects, prompts=w.prompts, place_on=layout.place_on,
                  gripper=parts.spec, cameras=cfg.camera_names, extra=dict(layout.extra),
                  distractors=distract_info, world=w.name)
@@ -259,8 +278,13 @@ def scene_xml(task: str, rng: np.random.Generator, cfg: SimConfig | None = None,
 
 
 def _assemble(task: str, cfg: SimConfig, room_assets: str, room_body: str, objects_xml: str,
-              distract_xml: str, g: GripperParts, enable_flags: tuple[str, ...] = ()) -> str:
+              distract_xml: str, g: GripperParts, enable_flags: tuple[str, ...] = (),
+              look: Look | None = None) -> str:
     off = max(640, cfg.width, cfg.height)
+    headlight = 'ambient=".28 .28 .28" diffuse=".32 .32 .32"'
+    if look is not None and look.ambient is not None:
+        headlight = f'ambient="{_f(*[look.ambient] * 3)}" diffuse="{_f(*[look.headlight] * 3)}"'
+
     option = f'timestep="{cfg.timestep:.6g}" integrator="implicitfast" cone="elliptic" impratio="10"'
     flags = " ".join(f'{name}="enable"' for name in enable_flags)
     option_xml = f"<option {option}><flag {flags}/></option>" if flags else f"<option {option}/>"
@@ -271,7 +295,7 @@ def _assemble(task: str, cfg: SimConfig, room_assets: str, room_body: str, objec
   <visual>
     <global offwidth="{off}" offheight="{off}"/>
     <quality shadowsize="2048" offsamples="4"/>
-    <headlight ambient=".28 .28 .28" diffuse=".32 .32 .32" specular="0 0 0"/>
+    <headlight {headlight} specular="0 0 0"/>
     <map znear="0.01" zfar="50"/>
   </visual>
   <asset>{room_assets}{g.assets}

@@ -28,7 +28,7 @@ from pipeline import store
 from pipeline.clouds.config import CloudsParams
 from pipeline.clouds.fuse import frame_clouds, voxel_downsample
 from pipeline.config import load_section
-from pipeline.formats import Episode, Rig, read_rig
+from pipeline.formats import Episode, Rig
 from pipeline.tasks import perceived_cameras, stage_dir, task_spec
 from stages.common import EpisodeJob, aggregate, run_episodes, task_main, with_metrics
 
@@ -58,14 +58,14 @@ def _views(rig: Rig, cameras, where: str) -> list[int]:
 
 def inputs_for(params: CloudsParams, depth_dir: Path, masks_dir: Path):
     def inputs(ep: Episode) -> dict[str, Path]:
-        files = {"rig": ep.task_dir / "rig.json"}
+        files = {"rig": ep.rig_path}
         for name, folder in (("depth", depth_dir), ("masks", masks_dir)):
             art = Path(folder) / f"{ep.episode_id}.zarr"
             if not art.exists():
                 raise CloudsError(f"episode {ep.dir}: no {name} artifact at {art} (run the {name} stage first)")
             files[name] = art
         if params.scene_rgb:
-            rig = read_rig(ep.task_dir)
+            rig = ep.rig()
             files.update({f"video_{c}": ep.video_path(c) for c in rig.cameras})
         if ep.has_truth:  # metrics only
             files["truth"] = ep.truth_path
@@ -169,7 +169,7 @@ def process(job: EpisodeJob) -> dict:
     params, cameras = (job.params.clouds, job.params.cameras) if isinstance(job.params, TaskClouds) \
         else (job.params, ())
     ep = job.episode
-    rig = read_rig(ep.task_dir)
+    rig = ep.rig()
     views = _views(rig, cameras, f"episode {ep.dir}")
     d_arrays, d_attrs = store.read_zarr(job.inputs["depth"], ["depth", "confidence"])
     m_arrays, m_attrs = store.read_zarr(job.inputs["masks"], ["labels"])

@@ -21,7 +21,7 @@ from pipeline.config import load_section
 from pipeline.depth import DepthError, estimate_depth, make_depth_backend, read_frames
 from pipeline.depth.config import DepthParams
 from pipeline.depth.metrics import episode_depth_metrics
-from pipeline.formats import Episode, read_rig
+from pipeline.formats import Episode
 from stages.common import EpisodeJob, aggregate, run_episodes, task_main, with_metrics
 
 STAGE = "depth"
@@ -47,8 +47,8 @@ def _backend(params: DepthParams):
 
 def inputs_for(params: DepthParams):
     def inputs(ep: Episode) -> dict[str, Path]:
-        rig = read_rig(ep.task_dir)
-        files = {"rig": ep.task_dir / "rig.json", "meta": ep.dir / "meta.json"}
+        rig = ep.rig()
+        files = {"rig": ep.rig_path, "meta": ep.dir / "meta.json"}
         files.update({f"video_{c}": ep.video_path(c) for c in rig.cameras})
         if params.backend == "sensor" and ep.sensor_depth_path.exists():
             files["sensor_depth"] = ep.sensor_depth_path
@@ -62,7 +62,7 @@ def inputs_for(params: DepthParams):
 def process(job: EpisodeJob) -> dict:
     params: DepthParams = job.params
     ep = job.episode
-    rig = read_rig(ep.task_dir)
+    rig = ep.rig()
     meta = ep.meta()
     frames = read_frames(ep, rig, meta.n_frames)
     result = estimate_depth(params, ep, rig, frames, backend=_backend(params))

@@ -2,7 +2,7 @@
 
     python -m stages.quality --task stack
 
-Reads data/raw/<task>/rig.json and data/depth/<task>, data/masks/<task> and
+Reads data/raw/<task>/rig.json (or an episode's own) and data/depth/<task>, data/masks/<task> and
 data/trajectories/<task> (every episode's artifact; no truth). Writes metrics/quality/<task>.json {episodes, object_depth_valid {camera},
 object_seen {camera}, cross_view_agreement, inlier_rmse_mm_median, flagged_step_fraction, unrecovered_steps, checks
 [{figure, value, limit, ok, episodes_off, hint}], ok} and reports/quality/<task>.md (the same
@@ -20,7 +20,7 @@ import typer
 
 from pipeline import store
 from pipeline.config import ParamsError, load_section
-from pipeline.formats import FormatError, Rig, list_episodes, read_rig
+from pipeline.formats import FormatError, Rig, list_episodes, read_episode_rig
 from pipeline.quality import QualityParams, cross_view_agreement, mask_depth_figures, registration_figures, report_markdown, task_quality
 from pipeline.tasks import metrics_path, raw_dir, stage_dir
 
@@ -67,9 +67,8 @@ def run(task: str, raw: Path, depth_dir: Path, masks_dir: Path, traj_dir: Path,
     episodes = [ep.episode_id for ep in list_episodes(raw)]
     if not episodes:
         raise QualityError(f"{raw}: no episodes")
-    rig = read_rig(raw)
-    jobs = [(e, Path(depth_dir) / f"{e}.zarr", Path(masks_dir) / f"{e}.zarr", Path(traj_dir) / f"{e}.zarr", rig, params)
-            for e in episodes]
+    jobs = [(e, Path(depth_dir) / f"{e}.zarr", Path(masks_dir) / f"{e}.zarr", Path(traj_dir) / f"{e}.zarr",
+             read_episode_rig(Path(raw) / "episodes" / e), params) for e in episodes]
     per_episode = run_map(episode_quality, jobs, workers=workers, desc=f"quality {task}", names=episodes)
     return task_quality(dict(zip(episodes, per_episode)), params)
 

@@ -3,7 +3,8 @@
     python tools/rig_check.py --task stack --episodes 3 --seed 500 --out build/rig-check \
         [--rig parallel --rig converging] [--depth stereo --depth sensor] [--shift-mm 5 ...] [--json F]
 
-For each `simulate.rig` preset it simulates a few demonstrations (no tactile pads: perception
+For each `simulate.rig` preset (or `random`, `random+look`: per-episode rigs, and looks, drawn
+by `simulate.randomise`) it simulates a few demonstrations (no tactile pads: perception
 only), runs `ocra perceive` on them with each depth backend, and prints, per rig and backend,
 the truth errors (depth on the manipulated object, a body point's track) beside the figures a
 user without truth gets (metrics/quality: depth on the object per view, cross-view agreement,
@@ -25,11 +26,18 @@ import typer
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
+# `--rig random`: every episode its own rig around the parallel pair's workspace
+# (simulate.randomise.rig); `random+look`: its own lights and textures as well
+RANDOMISED = {"random": ("rig",), "random+look": ("rig", "lights", "textures")}
+
+
 def simulate(task: str, rig: str, n: int, seed: int, out: Path) -> Path:
     from sim.config import load_sim_config
     from sim.demos import generate_task
 
-    cfg = load_sim_config(overrides={"simulate.rig": rig, "simulate.cameras": {}})
+    switches = {f"simulate.randomise.{k}": True for k in RANDOMISED.get(rig, ())}
+    preset = "parallel" if rig in RANDOMISED else rig
+    cfg = load_sim_config(overrides={"simulate.rig": preset, "simulate.cameras": {}, **switches})
     generate_task(task, n, seed=seed, out_root=out, cfg=cfg)
     return out / task
 
@@ -79,12 +87,15 @@ def _fmt(v) -> str:
 
 def main(task: str = typer.Option("stack"), episodes: int = typer.Option(3, min=1), seed: int = typer.Option(500),
          out: Path = typer.Option(Path("build/rig-check")),
-         rig: list[str] = typer.Option(["parallel", "converging"], help="simulate.rig presets"),
+         rig: list[str] = typer.Option(["parallel", "converging"],
+                                       help="simulate.rig presets, or random / random+look (per-episode rigs)"),
          depth: list[str] = typer.Option(["stereo", "sensor"], help="depth.backend values"),
          shift_mm: list[float] = typer.Option([], help="cam1 moved this far after calibration"),
          json_out: Path = typer.Option(None, "--json")) -> None:
     from stages.perceive import perceive
 
+    if shift_mm and rig[0] in RANDOMISED:
+        raise typer.BadParameter("--shift-mm moves cam1 in the task's rig.json; the first --rig must be a preset")
     rows = []
     for r in rig:
         raw = simulate(task, r, episodes, seed, out / r / "raw")

@@ -101,3 +101,37 @@ def test_cli_perceive_and_show_cloud(tiny_stack, perceived, tmp_path, monkeypatc
     # rich wraps the error panel at the terminal width, and the path's length varies
     res = runner.invoke(app, ["show", "cloud", str(art), "--frame", "99"], env={"COLUMNS": "1000"})
     assert res.exit_code != 0 and "frames 0..19" in " ".join(res.output.split()), res.output
+
+
+def test_an_episode_with_its_own_rig_is_perceived_through_it(tmp_path):
+    """simulate.randomise.rig: each episode's rig.json, not the task's, places its clouds."""
+    import zarr
+
+    from pipeline.store import read_zarr
+    from sim.config import RandomiseConfig, SimConfig
+    from sim.demos import generate_task
+    from stages.perceive import perceive
+
+    generate_task("stack", 1, 5, tmp_path / "raw", SimConfig(duration_s=1.0, randomise=RandomiseConfig(rig=True)),
+                  workers=1)
+    task_dir = tmp_path / "raw" / "stack"
+    ep = task_dir / "episodes" / "000000"
+    truth = zarr.open_group(str(ep / "truth" / "truth.zarr"), mode="r")
+    T_cup, shape = np.asarray(truth["object_poses"][0, 0]), truth.attrs["objects"][0]["shape"]
+
+    def off_the_cup_mm(out):
+        """Median distance of frame 0's manipulated points to the true cup's cylinder."""
+        perceive(task_dir, out, overrides={"depth.backend": "truth", "masks.backend": "truth"}, workers=1,
+                 params_file=os.devnull)
+        c = read_zarr(out / "clouds" / "stack" / "000000.zarr")[0]["object_cloud"][0]
+        local = (c[c[:, 3] == 1, :3] - T_cup[:3, 3]) @ T_cup[:3, :3]
+        r, hh = shape["radius"], shape["half_height"]
+        rho, az = np.hypot(local[:, 0], local[:, 1]), np.abs(local[:, 2])
+        outside = np.hypot(np.maximum(rho - r, 0), np.maximum(az - hh, 0))
+        d = np.where((rho <= r) & (az <= hh), np.minimum(r - rho, hh - az), outside)
+        return 1000 * float(np.median(d))
+
+    assert off_the_cup_mm(tmp_path / "own") < 3.0
+    # the same pixels read through the task's nominal rig land elsewhere: the stages read the episode's
+    (ep / "rig.json").unlink()
+    assert off_the_cup_mm(tmp_path / "nominal") > 15.0
