@@ -132,6 +132,30 @@ tasks:
     release: set_down
     picks: 2
     params: {depth.backend: sensor}
+  # Stack's world, demonstrations and trials on another rig, each stage's metrics per rig
+  # (issue 19): the converging preset (docs/sim.md "Rig presets"), its trials on that rig ...
+  stack_converging:
+    source: sim
+    world: stack
+    episodes: 12
+    seed: 0
+    prompts: {manipulated: red cup, context: [brown box]}
+    rotation: none
+    grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10, min_height_m: 0.03}
+    release: set_down
+    params: {simulate.rig: converging}
+  # ... and every demonstration on its own rig, lights and textures (simulate.randomise), its
+  # trials on the nominal parallel rig the demonstrations never had
+  stack_randomised:
+    source: sim
+    world: stack
+    episodes: 12
+    seed: 0
+    prompts: {manipulated: red cup, context: [brown box]}
+    rotation: none
+    grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10, min_height_m: 0.03}
+    release: set_down
+    params: {simulate.randomise.rig: true, simulate.randomise.lights: true, simulate.randomise.textures: true}
 
 # `make demo`, the quick tour, runs these tasks' stages and the shared ones they need
 # (stages/demo_targets.py); `make paper` runs every task above
@@ -424,7 +448,8 @@ train:
   # Not Weight Sort: its trays sit on fixed sides. Pour: its spout points either way along x, the
   # cup ahead of it (12 of its 19 training demos pour to +x). Sweep: its push direction is drawn
   # all round, its layout x-symmetric
-  mirror_x: {default: 0.0, stack: 0.5, stack_single_view: 0.5, pour: 0.5, sweep: 0.5}
+  mirror_x: {default: 0.0, stack: 0.5, stack_single_view: 0.5, stack_converging: 0.5, stack_randomised: 0.5, pour: 0.5,
+    sweep: 0.5}
   log_every: 25
   val_every: 250
   eval_stride: 2
@@ -442,6 +467,9 @@ train:
     stack_single_view: [ours]
     texture_sort: [ours, ours_wo_tactile, ours_wo_pretrain, ours_wo_fusion]
     texture_sort_sensor: [ours]
+    # the rig twins: Ours alone (the image variants can't mirror a converging or randomised rig)
+    stack_converging: [ours]
+    stack_randomised: [ours]
 export: {use_ema: true}
 # the LeRobot v3.0 export of each task's dataset (docs/lerobot.md)
 export_lerobot: {robot_type: ocra_object_centric, scene_cloud: false}

@@ -22,9 +22,10 @@ module in sim/tasks/ named by `world` (default: the task's own name).
         params: {clouds.mask_erode_px: 0}  # this task's perception params, dotted keys (optional)
         cameras: [cam0]                    # the rig cameras its perception reads (optional; default all)
 
-`params` sets perception and dataset params for one task only (``TASK_PARAM_SECTIONS``), as `dvc
-exp run -S` names them: what a thin tool's clouds need, say, or a turning tool's label
-cleaning, without re-running every other task's chain
+`params` sets simulation, perception and dataset params for one task only
+(``TASK_PARAM_SECTIONS``), as `dvc exp run -S` names them: what a thin tool's clouds need, say,
+a turning tool's label cleaning, or another rig preset for a twin of a task, without re-running
+every other task's chain
 (a key in the shared section re-hashes every task's episodes). The stages and the runner's online
 perception read a section through ``task_section``.
 
@@ -59,9 +60,10 @@ GRASP_CENTRES = ("fit", "top")
 # hold: never release (a tool task: the trial completes when the motion ends).
 RELEASE_RULES = ("set_down", "policy_force", "hold")
 # the sections a task's `params` may set: the per-episode perception chain and the runner's
-# online perception read them, and the dataset its labels' cleaning (a tool that turns needs
-# other cleaning than a cup carried upright); simulation and training read theirs whole
-TASK_PARAM_SECTIONS = ("depth", "masks", "clouds", "trajectories", "dataset")
+# online perception read them, the dataset its labels' cleaning (a tool that turns needs other
+# cleaning than a cup carried upright), and the simulator its rig and looks (one world on two
+# rig presets, each with its own metrics); training reads its section whole
+TASK_PARAM_SECTIONS = ("simulate", "depth", "masks", "clouds", "trajectories", "dataset")
 
 
 @dataclass(frozen=True)

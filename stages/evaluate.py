@@ -285,7 +285,8 @@ def run(task: str, params=None, variants: list[str] | None = None, models: Path 
     from pipeline.executor import run_map
     from sim.config import load_sim_config
 
-    sim_cfg = sim_cfg or load_sim_config()
+    # the task's own simulate params (a twin on another rig preset is evaluated on that rig)
+    sim_cfg = sim_cfg or load_sim_config(overrides=spec.overrides("simulate") or None)
     deploy_params = deploy_params or load_section("deploy")
     jobs = [TrialJob(task, name, i, seed, models / split_row(name)[0], params, deploy_params, sim_cfg,
                      reports / name / f"trial_{i:02d}.mp4" if params.video else None, spec)

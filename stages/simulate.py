@@ -30,7 +30,7 @@ import typer
 from pipeline import store
 from pipeline.config import ParamsError, load_section
 from pipeline.formats import episode_id
-from pipeline.tasks import raw_dir, task_spec
+from pipeline.tasks import raw_dir, task_section, task_spec
 from pipeline.validate import validate
 from stages.common import code_fingerprint, hash_memo_path
 
@@ -46,7 +46,7 @@ def simulation_key(task: str) -> str:
     # (every rig camera is recorded; `cameras` only picks those perception reads)
     for robot_side in ("params", "heading_period_deg", "rotation", "grasp", "release", "cameras", "picks"):
         spec.pop(robot_side)
-    simulate = asdict(load_section("simulate"))
+    simulate = asdict(task_section("simulate", task))
     if isinstance(simulate["duration_s"], dict):  # this task's length only: another's leaves it be
         simulate["duration_s"] = {k: v for k, v in simulate["duration_s"].items() if k == task}
     return store.hash_params({"code": code_fingerprint("simulate"), "task": task, "spec": spec,
@@ -80,7 +80,7 @@ def simulate_task(task: str, out: Path, workers: int | None = None) -> None:
     from sim.demos import generate_task, sensor_hooks
 
     spec = task_spec(task)
-    cfg = load_section("simulate")
+    cfg = task_section("simulate", task)
     key, memo = simulation_key(task), store.HashMemo(hash_memo_path(out))
     keep = reusable_episodes(out, key, spec.episodes, memo)
     _write_record(out, {"key": None})  # until the new folder is complete, nothing is reusable

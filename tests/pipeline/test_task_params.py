@@ -47,7 +47,16 @@ def test_a_tasks_dataset_params_set_its_label_cleaning_only(tmp_path):
     assert mine.n_points == other.n_points
 
 
-@pytest.mark.parametrize("key, why", [("simulate.fps", "not a dotted key of a section a task may set"),
+def test_a_task_can_have_its_own_rig_and_the_others_keep_the_shared_one(tmp_path):
+    from pipeline.tasks import task_section
+
+    path = _params(tmp_path, params={"simulate.rig": "converging", "simulate.randomise.lights": True})
+    mine, other = task_section("simulate", "sweep", path), task_section("simulate", "stack", path)
+    assert mine.rig == "converging" and mine.randomise.lights and not mine.randomise.rig
+    assert other.rig in (None, "parallel") and not other.randomise.any and other.cameras != mine.cameras
+
+
+@pytest.mark.parametrize("key, why", [("tactile_sensor.enabled", "not a dotted key of a section a task may set"),
                                       ("train.steps", "not a dotted key of a section a task may set"),
                                       ("mask_erode_px", "not a dotted key of a section a task may set")])
 def test_a_key_outside_perception_is_refused_naming_it(tmp_path, key, why):
