@@ -176,13 +176,20 @@ def run_hash(config: PolicyConfig, train: TrainParams, dataset_path: Path, encod
 
 
 def camera_mirror_pairs(config: PolicyConfig, mirror: float, rig) -> dict[str, str] | None:
-    """The cameras' mirror twins for a mirrored RGB variant (the task's rig: raw/<task>/rig.json)."""
+    """The cameras' mirror twins for a mirrored RGB variant (the task's rig: raw/<task>/rig.json).
+    Episodes with their own rig.json (randomised or moved rigs) are refused: the task's twins
+    are not theirs."""
     if mirror <= 0 or config.obs != "rgb":
         return None
     if rig is None:
         from pipeline.formats import read_rig
         from pipeline.tasks import raw_dir
 
+        own = sorted(p.parent.name for p in (raw_dir(config.task) / "episodes").glob("*/rig.json"))
+        if own:
+            raise ValueError(f"mirror_x: {len(own)} episode(s) of {raw_dir(config.task)} (e.g. {own[0]}) have their "
+                             "own rig.json: their images can't be mirrored through the task's rig; set "
+                             f"train.mirror_x to 0 for {config.task}")
         rig = read_rig(raw_dir(config.task))
     return mirror_camera_pairs(rig, config.cameras)
 

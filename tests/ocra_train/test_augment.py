@@ -210,3 +210,18 @@ def test_mirrored_training_runs_for_rgb_and_tactile_variants(tmp_path):
     assert {image_key("cam0"), image_key("cam1")} <= rgb_keys and rgb_pairs == {"cam0": "cam0", "cam1": "cam1"}
     tac_keys, _ = seen[-1]
     assert {TACTILE_FEATURES, TACTILE_FEATURES_MIRRORED} <= tac_keys
+
+
+def test_an_rgb_variant_refuses_to_mirror_episodes_with_their_own_rig(tmp_path, monkeypatch):
+    from ocra_policy.config import PolicyConfig
+    from ocra_train.train import camera_mirror_pairs
+
+    monkeypatch.chdir(tmp_path)  # raw_dir is data/raw/<task> under the working directory
+    (tmp_path / "data/raw/stack/episodes/000003").mkdir(parents=True)
+    (tmp_path / "data/raw/stack/episodes/000003/rig.json").write_text("{}")
+    config = PolicyConfig(task="stack", obs="rgb")
+    with pytest.raises(ValueError, match=r"1 episode\(s\) of data/raw/stack \(e.g. 000003\) have their own rig.json"):
+        camera_mirror_pairs(config, 0.5, None)
+    assert camera_mirror_pairs(config, 0.0, None) is None  # no mirroring asked: nothing to refuse
+    # the clouds mirror in the world frame, whatever the rig
+    assert camera_mirror_pairs(PolicyConfig(task="stack", obs="object_cloud"), 0.5, None) is None
