@@ -1,6 +1,6 @@
 # Every stage's parameters, one section per stage (validated: `ocra params check`;
 # `ocra params defaults` prints the built-in defaults). Swap a backend with e.g.
-#   dvc exp run -S depth.backend=sensor        # truth | sensor | stereo | vggt
+#   dvc exp run -S depth.backend=sensor        # truth | sensor | stereo | vggt | fused
 #   dvc exp run -S masks.backend=grounded_sam2 # truth | classical | grounded_sam2
 #   dvc exp run -S trajectories.method=kiss_icp
 #   dvc exp run -S policy.obs=scene_cloud      # the paper's variants: see docs/policy.md
@@ -144,8 +144,8 @@ tasks:
     grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10, min_height_m: 0.03}
     release: set_down
     params: {simulate.rig: converging}
-  # ... and every demonstration on its own rig, lights and textures (simulate.randomise), its
-  # trials on the nominal parallel rig the demonstrations never had
+  # ... and every demonstration on its own rig, lights, textures and clutter (simulate.randomise),
+  # its trials on the nominal parallel rig and usual clutter the demonstrations never had
   stack_randomised:
     source: sim
     world: stack
@@ -155,7 +155,8 @@ tasks:
     rotation: none
     grasp: {approach: top, below_top_m: 0.035, pregrasp_m: 0.10, min_height_m: 0.03}
     release: set_down
-    params: {simulate.randomise.rig: true, simulate.randomise.lights: true, simulate.randomise.textures: true}
+    params: {simulate.randomise.rig: true, simulate.randomise.lights: true, simulate.randomise.textures: true,
+      simulate.randomise.distractors: true}
 
 # `make demo`, the quick tour, runs these tasks' stages and the shared ones they need
 # (stages/demo_targets.py); `make paper` runs every task above
@@ -267,6 +268,7 @@ depth:
   vggt: {checkpoint: models/vggt/model.safetensors, device: cpu, resolution: 518, frames_per_window: 4,
     min_confidence: 1.0}
   scale: {max_rotation_err_deg: 5.0, max_direction_err_deg: 10.0, mad_k: 3.0}
+  fused: {max_disagreement_m: 0.0}   # backend fused: sensor depth, stereo in its holes (0: no cross-check)
 masks:
   backend: classical
   classical:

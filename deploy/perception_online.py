@@ -5,8 +5,9 @@
     tac = OnlineTactile(force_model, cell_px)             # None model: the runner falls back
     field = tac.step("left", tactile_image)               # (3, h, w) N per cell
 
-Depth: ``depth.backend: stereo`` (pipeline.depth.stereo.StereoPair, the first two cameras) or
-``sensor`` (the depth cameras' frames, ``step(..., depths=)``: deploy.interfaces.DepthCamera).
+Depth: ``depth.backend: stereo`` (pipeline.depth.stereo.StereoPair, the first two cameras),
+``sensor`` (the depth cameras' frames, ``step(..., depths=)``: deploy.interfaces.DepthCamera), or
+``fused`` (both: the sensor's depth, stereo's in its holes, pipeline.depth.fused).
 ``cameras`` (the task's ``tasks.<task>.cameras``) picks the views perceived, as the batch clouds
 stage does: one is enough with sensor depth.
 Masks: the classical segmenter's colour candidates and its tracker (pipeline.masks.classical:
@@ -25,6 +26,7 @@ import numpy as np
 
 from pipeline.clouds.fuse import frame_clouds
 from pipeline.depth.base import clip_depth_range
+from pipeline.depth.fused import fuse
 from pipeline.depth.stereo import StereoPair
 from pipeline.formats import Prompts, Rig
 from pipeline.masks.base import label_names, place_word
@@ -32,9 +34,9 @@ from pipeline.masks.classical import (ObjectTracker, claim_lookalikes, colour_ca
                                       lookalike_groups)
 
 
-# depth.backend values online perception runs: stereo on the first two cameras' frames, or
-# the depth cameras' own frames (deploy.interfaces.DepthCamera)
-ONLINE_DEPTH = ("stereo", "sensor")
+# depth.backend values online perception runs: stereo on the first two cameras' frames, the
+# depth cameras' own frames (deploy.interfaces.DepthCamera), or both fused
+ONLINE_DEPTH = ("stereo", "sensor", "fused")
 
 
 @dataclass
@@ -108,21 +110,21 @@ class OnlinePerception:
         if self.depth_p.backend not in ONLINE_DEPTH:
             raise ValueError(f"online perception: depth.backend={self.depth_p.backend!r} does not run online; "
                              f"choose one of {', '.join(ONLINE_DEPTH)}")
-        # sensor: the depth cameras' own frames (the caller passes them to step)
-        self.needs_depth = self.depth_p.backend == "sensor"
+        # sensor and fused: the depth cameras' own frames (the caller passes them to step)
+        self.needs_depth = self.depth_p.backend in ("sensor", "fused")
+        stereo = self.depth_p.backend in ("stereo", "fused")
         try:
             self.rig, self.cams = rig, perceived_cameras(rig.camera_names, cameras)
         except ValueError as e:
             raise ValueError(f"online perception: {e}") from None
-        if not self.needs_depth:
+        if stereo:
             if len(self.cams) < 2:
-                raise ValueError(f"online perception: stereo depth needs two cameras, got {self.cams}; "
-                                 "use depth.backend: sensor for one")
+                raise ValueError(f"online perception: stereo depth needs two cameras (depth.backend="
+                                 f"{self.depth_p.backend}), got {self.cams}; use depth.backend: sensor for one")
             self.cams = self.cams[:2]
         if not self.cams:
             raise ValueError("online perception needs a rig camera")
-        self.pair = None if self.needs_depth else StereoPair(tuple(self.cams), *(rig.cameras[c] for c in self.cams),
-                                                             self.depth_p)
+        self.pair = StereoPair(tuple(self.cams), *(rig.cameras[c] for c in self.cams), self.depth_p) if stereo else None
         cp = self.mask_p.classical
         self.words = [colour_words(n, cp.colours) for n in label_names(prompts)[1:]]
         if any(not w for w in self.words):
@@ -145,17 +147,22 @@ class OnlinePerception:
         if self.needs_depth:
             missing = [c for c in self.cams if depths is None or c not in depths]
             if missing:
-                raise ValueError(f"online perception: depth.backend=sensor, but no depth frame for {', '.join(missing)}")
+                raise ValueError(f"online perception: depth.backend={self.depth_p.backend}, but no depth frame "
+                                 f"for {', '.join(missing)}")
             with self.times.part("depth"):
                 depth = clip_depth_range(np.stack([depths[c] for c in self.cams]).astype(np.float32)[:, None],
                                          self.depth_p)[:, 0]
                 conf = (depth > 0).astype(np.float32)  # as the batch sensor backend: a return is certain
-        else:
+        if self.pair is not None:
             a, b = self.cams
             with self.times.part("stereo"):
                 (za, ca), (zb, cb) = self.pair.depth(rgbs[a], rgbs[b])
-                depth = clip_depth_range(np.stack([za, zb])[:, None], self.depth_p)[:, 0]
-                conf = np.where(depth > 0, np.stack([ca, cb]), 0).astype(np.float32)
+                matched = clip_depth_range(np.stack([za, zb])[:, None], self.depth_p)[:, 0]
+                matched_conf = np.where(matched > 0, np.stack([ca, cb]), 0).astype(np.float32)
+            if self.needs_depth:  # fused: the batch backend's rule, on this frame
+                depth, conf, _ = fuse(depth, conf, matched, matched_conf, self.depth_p)
+            else:
+                depth, conf = matched, matched_conf
         cp = self.mask_p.classical
         labels = np.zeros(depth.shape, np.uint8)
         with self.times.part("masks"):

@@ -7,6 +7,7 @@ keep-outs and their lines of sight (``sight_keepout``), and inside every camera'
 
 from __future__ import annotations
 
+import colorsys
 import math
 
 import numpy as np
@@ -93,6 +94,50 @@ class Occupancy:
         self.occ |= self._dist(fp) <= margin
 
 
+U = tuple[float, float]
+# kind -> (geom type, footprint, half-size ranges): the usual clutter ...
+KINDS: dict[str, tuple[str, str, tuple[U, ...]]] = {
+    "box": ("box", "rect", ((0.018, 0.03), (0.018, 0.03), (0.015, 0.035))),
+    "cylinder": ("cylinder", "circle", ((0.015, 0.028), (0.02, 0.05))),
+    "book": ("box", "rect", ((0.05, 0.075), (0.035, 0.05), (0.008, 0.015))),
+    "ball": ("sphere", "circle", ((0.018, 0.03),)),
+}
+# ... and what randomised clutter adds (simulate.randomise.distractors): a mug of the task cup's
+# size (a lookalike in shape, never in colour), a standing capsule, a tall carton, an ellipsoid
+MORE_KINDS: dict[str, tuple[str, str, tuple[U, ...]]] = {
+    "mug": ("cylinder", "circle", ((0.026, 0.036), (0.03, 0.05))),
+    "capsule": ("capsule", "circle", ((0.012, 0.02), (0.02, 0.04))),
+    "carton": ("box", "rect", ((0.025, 0.04), (0.02, 0.03), (0.05, 0.08))),
+    "ellipsoid": ("ellipsoid", "rect", ((0.02, 0.04), (0.015, 0.03), (0.012, 0.025))),
+}
+
+
+def _centre_height(gtype: str, size: tuple) -> float:
+    return {"sphere": size[0], "capsule": size[0] + size[-1]}.get(gtype, size[-1])
+
+
+def _place(rng: np.random.Generator, occ: Occupancy, cfg: SimConfig, gtype: str, footprint: str,
+           ranges: tuple[U, ...]) -> tuple | None:
+    """(x, y, yaw, size) of one object clear of ``occ`` and inside every view, or None."""
+    for _ in range(200):
+        x = rng.uniform(-0.30, 0.30)
+        y = rng.uniform(-0.22, 0.32)
+        yaw = rng.uniform(-math.pi, math.pi)
+        size = tuple(rng.uniform(lo, hi) for lo, hi in ranges)
+        fp = ("rect", x, y, size[0], size[1], yaw) if footprint == "rect" else ("circle", x, y, size[0])
+        if occ.free(fp, margin=0.03) and in_view(cfg, (x, y, size[-1])):
+            occ.add(fp)
+            return x, y, yaw, size
+    return None  # table too full: one distractor fewer
+
+
+def _body(name: str, gtype: str, pos: tuple, yaw: float, size: tuple, look: str) -> str:
+    return f"""
+    <body name="{name}" pos="{_f(*pos)}" quat="{_f(*yaw_quat(yaw))}">
+      <geom name="{name}" type="{gtype}" size="{_f(*size)}" {look}/>
+    </body>"""
+
+
 def distractors(rng: np.random.Generator, occ: Occupancy, keepout: list[tuple], n: int,
                  cfg: SimConfig) -> tuple[str, list[dict]]:
     """Static clutter in colours no prompt uses; never in a task object's line of sight."""
@@ -102,37 +147,44 @@ def distractors(rng: np.random.Generator, occ: Occupancy, keepout: list[tuple], 
     rng.shuffle(colours)
     xml, info = [], []
     for i in range(n):
-        kind = ["box", "cylinder", "book", "ball"][int(rng.integers(4))]
+        kind = list(KINDS)[int(rng.integers(len(KINDS)))]
         colour = colours[i % len(colours)]
-        for _ in range(200):
-            x = rng.uniform(-0.30, 0.30)
-            y = rng.uniform(-0.22, 0.32)
-            yaw = rng.uniform(-math.pi, math.pi)
-            if kind == "box":
-                size = (rng.uniform(0.018, 0.03), rng.uniform(0.018, 0.03), rng.uniform(0.015, 0.035))
-                fp = ("rect", x, y, size[0], size[1], yaw)
-            elif kind == "book":
-                size = (rng.uniform(0.05, 0.075), rng.uniform(0.035, 0.05), rng.uniform(0.008, 0.015))
-                fp = ("rect", x, y, size[0], size[1], yaw)
-            elif kind == "cylinder":
-                size = (rng.uniform(0.015, 0.028), rng.uniform(0.02, 0.05))
-                fp = ("circle", x, y, size[0])
-            else:
-                size = (rng.uniform(0.018, 0.03),)
-                fp = ("circle", x, y, size[0])
-            if occ.free(fp, margin=0.03) and in_view(cfg, (x, y, size[-1])):
-                break
-        else:
-            continue  # table too full: fewer distractors
+        gtype, footprint, ranges = KINDS[kind]
+        placed = _place(rng, occ, cfg, gtype, footprint, ranges)
+        if placed is None:
+            continue
+        x, y, yaw, size = placed
+        pos = (x, y, _centre_height(gtype, size))
+        xml.append(_body(f"distractor{i}", gtype, pos, yaw, size, f'material="mat_{colour.replace(" ", "_")}"'))
+        info.append({"name": f"distractor{i}", "kind": kind, "colour": colour, "pos": list(pos), "size": list(size)})
+    return "".join(xml), info
+
+
+def varied_distractors(rng: np.random.Generator, occ: Occupancy, keepout: list[tuple], count: tuple[int, int],
+                       cfg: SimConfig) -> tuple[str, list[dict]]:
+    """Randomised clutter (simulate.randomise.distractors): ``count`` objects of every kind in
+    KINDS and MORE_KINDS, each in a palette colour of its own shade. The hue stays the palette's,
+    so no distractor takes a task object's colour word; saturation and brightness vary."""
+    for fp in keepout:
         occ.add(fp)
+    kinds = {**KINDS, **MORE_KINDS}
+    colours = list(DISTRACTOR_COLOURS)
+    xml, info = [], []
+    for i in range(int(rng.integers(count[0], count[1] + 1))):
+        kind = list(kinds)[int(rng.integers(len(kinds)))]
+        colour = colours[int(rng.integers(len(colours)))]
+        h, sat, val = colorsys.rgb_to_hsv(*DISTRACTOR_COLOURS[colour])
+        rgb = colorsys.hsv_to_rgb(h, sat * rng.uniform(0.75, 1.0), min(1.0, val * rng.uniform(0.7, 1.1)))
+        gtype, footprint, ranges = kinds[kind]
+        placed = _place(rng, occ, cfg, gtype, footprint, ranges)
+        if placed is None:
+            continue
+        x, y, yaw, size = placed
+        pos = (x, y, _centre_height(gtype, size))
         name = f"distractor{i}"
-        gtype = {"box": "box", "book": "box", "cylinder": "cylinder", "ball": "sphere"}[kind]
-        z = size[-1] if gtype != "sphere" else size[0]
-        xml.append(f"""
-    <body name="{name}" pos="{_f(x, y, z)}" quat="{_f(*yaw_quat(yaw))}">
-      <geom name="{name}" type="{gtype}" size="{_f(*size)}" material="mat_{colour.replace(' ', '_')}"/>
-    </body>""")
-        info.append({"name": name, "kind": kind, "colour": colour, "pos": [x, y, z], "size": list(size)})
+        xml.append(_body(name, gtype, pos, yaw, size, f'rgba="{_f(*rgb, 1)}"'))
+        info.append({"name": name, "kind": kind, "colour": colour, "rgb": [float(c) for c in rgb],
+                     "pos": list(pos), "size": list(size)})
     return "".join(xml), info
 
 

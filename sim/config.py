@@ -12,7 +12,7 @@ Every field has a default, so an empty (or missing) section is valid::
       #   cam1: {pos: [0.10, -0.52, 0.45], lookat: [0.10, 0.03, 0.0], fovy_deg: 55}
       sensor_depth: {noise_std_mm_at_1m: 2.5}
       demonstrator: {speed_scale: [0.9, 1.25], tremor_mm: [0.5, 1.2]}
-      randomise: {rig: true, lights: true, textures: true}   # per episode; all off by default
+      randomise: {rig: true, lights: true, textures: true, distractors: true}   # per episode; all off by default
 
 World frame (= rig frame): origin at the centre of the table top, z up, y away from the
 cameras (toward the demonstrator), x to the cameras' right. Metres, degrees only where the
@@ -94,12 +94,14 @@ class RandomiseConfig:
     rig: bool = False
     lights: bool = False  # the key light's place, brightness and colour, the fill and the ambient
     textures: bool = False  # the table's, floor's and wall's colours, the table's texture scale and marks
+    distractors: bool = False  # the clutter: how many, of which kinds (more than the usual four), shades
     separation_deg: tuple[float, float] = (10.0, 50.0)  # azimuth between cam0 and cam1, seen from the table
     azimuth_deg: tuple[float, float] = (-20.0, 20.0)  # the rig's middle (0: straight in front, -y)
     elevation_deg: tuple[float, float] = (30.0, 50.0)  # per camera, above the table's plane
     distance_m: tuple[float, float] = (0.6, 0.8)  # per camera, to its look-at point
     fovy_deg: tuple[float, float] = (48.0, 60.0)
     lookat_jitter_m: float = 0.05  # each camera's look-at point, around the workspace's centre
+    distractor_count: tuple[int, int] = (1, 5)  # with ``distractors``: objects per episode (min, max)
 
     def __post_init__(self) -> None:
         _check_range("randomise.separation_deg", self.separation_deg, 1.0)
@@ -110,12 +112,13 @@ class RandomiseConfig:
         if self.separation_deg[1] > 90 or self.azimuth_deg[1] > 80 or self.elevation_deg[1] > 80:
             raise ValueError("randomise: separation_deg <= 90, azimuth_deg within +-80 and elevation_deg <= 80 "
                              "(beyond, a camera no longer sees the workspace from the demonstrator's far side)")
+        _check_range("randomise.distractor_count", self.distractor_count, 0)
         if self.fovy_deg[1] > 100 or not 0 <= self.lookat_jitter_m <= 0.2:
             raise ValueError("randomise: fovy_deg <= 100 and lookat_jitter_m in [0, 0.2]")
 
     @property
     def any(self) -> bool:
-        return self.rig or self.lights or self.textures
+        return self.rig or self.lights or self.textures or self.distractors
 
 
 @dataclass(frozen=True)

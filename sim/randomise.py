@@ -12,7 +12,9 @@ azimuth, around the rig's middle azimuth. So a draw is anything from a narrow pa
 converging one: the optical axes meet at about the separation, and the baseline is the chord
 between the two (about 2 d cos(elevation) sin(separation / 2): 5 to 60 cm with the default ranges).
 The task objects keep their colours (the prompts name them); the table and floor take muted
-colours only, so no surface takes a task object's colour word.
+colours only, so no surface takes a task object's colour word. The clutter (``distractors``)
+draws its count, kinds and shades from a seed of its own (``Look.clutter_seed``), after the
+scene's usual clutter is drawn and set aside, so the scene's stream is consumed as without it.
 """
 
 from __future__ import annotations
@@ -30,13 +32,14 @@ WORKSPACE_CENTRE = (0.0, 0.03, 0.0)  # where the presets look: the table's middl
 
 @dataclass(frozen=True)
 class Look:
-    """One episode's lights and textures (None: the world's usual one, sim/scenes.py)."""
+    """One episode's lights, textures and clutter (None: the world's usual one, sim/scenes.py)."""
 
     table_rgb: tuple[float, float, float] | None = None
     table_repeat: int | None = None  # texture tiles per metre (1: one aperiodic tile)
     table_marks: float | None = None  # share of texels that are marks
     floor_rgb: tuple[float, float, float] | None = None
     wall: float | None = None
+    clutter_seed: int | None = None  # the clutter's own draw (randomise.distractors; sim.clutter.varied_distractors)
     key_pos: tuple[float, float, float] | None = None
     key_rgb: tuple[float, float, float] | None = None
     fill: float | None = None
@@ -54,7 +57,8 @@ def _muted(rng: np.random.Generator, value: tuple[float, float]) -> tuple[float,
 
 
 def episode_look(r: RandomiseConfig, rng: np.random.Generator) -> Look:
-    """The lights (r.lights) and textures (r.textures) of one episode."""
+    """The lights (r.lights), textures (r.textures) and clutter (r.distractors) of one episode;
+    each switch draws after those before it, so turning one on leaves the others' draws as they were."""
     look = Look()
     if r.textures:
         look = replace(look, table_rgb=_muted(rng, (0.35, 0.75)), table_repeat=int(rng.integers(1, 8)),
@@ -68,6 +72,8 @@ def episode_look(r: RandomiseConfig, rng: np.random.Generator) -> Look:
                        key_rgb=(key * (1 + 0.06 * warm), key, key * (1 - 0.08 * warm)),
                        fill=float(rng.uniform(0.1, 0.35)), ambient=float(rng.uniform(0.18, 0.36)),
                        headlight=float(rng.uniform(0.22, 0.4)))
+    if r.distractors:
+        look = replace(look, clutter_seed=int(rng.integers(2**31)))
     return look
 
 
@@ -106,7 +112,7 @@ def episode_config(cfg: SimConfig, rng: np.random.Generator) -> tuple[SimConfig,
         cfg = replace(cfg, rig=None, cameras=cams)
         drawn["rig"] = rig_figures(cams) if len(cams) > 1 else {}
     look = episode_look(r, rng)
-    if r.lights or r.textures:
+    if r.lights or r.textures or r.distractors:
         drawn["look"] = look.summary()
     return cfg, look, drawn
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from pipeline.formats import Prompts
 from sim.clutter import (DISTRACTOR_COLOURS, FLOOR_Z, TABLE_CENTRE_Y, TABLE_HALF, Occupancy, _f, distractors,
-                         look_xyaxes, yaw_quat)
+                         look_xyaxes, varied_distractors, yaw_quat)
 from sim.config import SimConfig
 from sim.grippers import GripperParts, GripperSpec, demonstrator_gripper
 from sim.randomise import Look
@@ -262,6 +262,11 @@ def build_scene(task: str, rng: np.random.Generator, cfg: SimConfig | None = Non
     lo, hi = cfg.distractors
     n_distract = int(rng.integers(lo, hi + 1))
     distract_xml, distract_info = distractors(rng, Occupancy(), layout.keepout, n_distract, cfg)
+    if look is not None and look.clutter_seed is not None:
+        # randomised clutter replaces the usual one, which is still drawn above: the scene's
+        # stream (the hand's start, the gripper) then draws what it draws without randomising
+        distract_xml, distract_info = varied_distractors(np.random.default_rng(look.clutter_seed), Occupancy(),
+                                                         layout.keepout, cfg.randomise.distractor_count, cfg)
     start_pos, start_quat = hand_start_pose(rng)
     parts: GripperParts = GRIPPERS[gripper](rng, start_pos, start_quat)
     xml = _assemble(task, cfg, _room_assets(rng, look) + w.assets, _room_body(rng, look), layout.objects_xml,

@@ -34,7 +34,7 @@ def preflight(params: DepthParams) -> None:
         from pipeline.depth.vggt import preflight as vggt_preflight
 
         vggt_preflight(params)
-    elif params.backend == "stereo":
+    elif params.backend in ("stereo", "fused"):
         make_depth_backend(params)  # cheap: no weights
 
 

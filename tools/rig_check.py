@@ -3,8 +3,8 @@
     python tools/rig_check.py --task stack --episodes 3 --seed 500 --out build/rig-check \
         [--rig parallel --rig converging] [--depth stereo --depth sensor] [--shift-mm 5 ...] [--json F]
 
-For each `simulate.rig` preset (or `random`, `random+look`: per-episode rigs, and looks, drawn
-by `simulate.randomise`) it simulates a few demonstrations (no tactile pads: perception
+For each `simulate.rig` preset (or `random`, `random+look`, `random+clutter`: per-episode rigs,
+and looks, and clutter, drawn by `simulate.randomise`) it simulates a few demonstrations (no tactile pads: perception
 only), runs `ocra perceive` on them with each depth backend, and prints, per rig and backend,
 the truth errors (depth on the manipulated object, a body point's track) beside the figures a
 user without truth gets (metrics/quality: depth on the object per view, cross-view agreement,
@@ -27,8 +27,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 # `--rig random`: every episode its own rig around the parallel pair's workspace
-# (simulate.randomise.rig); `random+look`: its own lights and textures as well
-RANDOMISED = {"random": ("rig",), "random+look": ("rig", "lights", "textures")}
+# (simulate.randomise.rig); `random+look`: its own lights and textures as well; `random+clutter`:
+# and its own clutter (count, kinds and shades)
+RANDOMISED = {"random": ("rig",), "random+look": ("rig", "lights", "textures"),
+              "random+clutter": ("rig", "lights", "textures", "distractors")}
 
 
 def simulate(task: str, rig: str, n: int, seed: int, out: Path) -> Path:
@@ -88,7 +90,8 @@ def _fmt(v) -> str:
 def main(task: str = typer.Option("stack"), episodes: int = typer.Option(3, min=1), seed: int = typer.Option(500),
          out: Path = typer.Option(Path("build/rig-check")),
          rig: list[str] = typer.Option(["parallel", "converging"],
-                                       help="simulate.rig presets, or random / random+look (per-episode rigs)"),
+                                       help="simulate.rig presets, or random / random+look / random+clutter "
+                                            "(per-episode rigs)"),
          depth: list[str] = typer.Option(["stereo", "sensor"], help="depth.backend values"),
          shift_mm: list[float] = typer.Option([], help="cam1 moved this far after calibration"),
          json_out: Path = typer.Option(None, "--json")) -> None:

@@ -2,6 +2,7 @@
 
 The Protocol, the result type and its checks are pipeline.depth.base's.
 
+`fused` keeps the sensor's depth and fills its holes from stereo (pipeline.depth.fused).
 `truth` reads the simulator's depth (the oracle); it is the only code besides metrics that may
 open truth/ (docs/developing.md, "Ground truth is fenced").
 """
@@ -92,12 +93,19 @@ def _vggt(params: DepthParams):
     return VggtDepth(params)
 
 
+def _fused(params: DepthParams):
+    from pipeline.depth.fused import FusedDepth
+
+    return FusedDepth(params, sensor=SensorDepth(params), stereo=_stereo(params))
+
+
 # keyed by params `depth.backend`; constructing a backend checks what it needs (weights, SDK)
 DEPTH_BACKENDS: dict[str, Callable[[DepthParams], DepthBackend]] = {
     "truth": TruthDepth,
     "sensor": SensorDepth,
     "stereo": _stereo,
     "vggt": _vggt,
+    "fused": _fused,
 }
 
 

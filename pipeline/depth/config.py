@@ -61,10 +61,21 @@ class ScaleParams:
     mad_k: float = 3.0  # frame scales beyond k robust sigmas of the median are outliers
 
 
+@dataclass(frozen=True)
+class FusedParams:
+    """depth.backend = fused: the sensor's depth, stereo's in the sensor's holes (pipeline/depth/fused.py)."""
+
+    # where both have depth and differ by more than this, neither is kept (mostly the sensor's
+    # flying pixels at object edges); 0 (the default) keeps the sensor's depth there. Off
+    # because on Stack's rig check it lowered the object's valid share (0.99 -> 0.92-0.97)
+    # and no cloud got closer to the true surface (docs/status.md, stop 42)
+    max_disagreement_m: float = 0.0
+
+
 @section("depth")
 @dataclass(frozen=True)
 class DepthParams:
-    backend: Literal["truth", "sensor", "stereo", "vggt"] = "stereo"
+    backend: Literal["truth", "sensor", "stereo", "vggt", "fused"] = "stereo"
     # depth outside [min, max] is invalid (0); the range also sets the stereo disparity search.
     # 0.4-1.4 m covers the simulated table workspace (cameras ~0.7 m from its centre; a
     # D455-like sensor starts at 0.4 m), and keeps SGBM's search to 80 disparities.
@@ -73,12 +84,16 @@ class DepthParams:
     stereo: StereoParams = field(default_factory=StereoParams)
     vggt: VggtParams = field(default_factory=VggtParams)
     scale: ScaleParams = field(default_factory=ScaleParams)
+    fused: FusedParams = field(default_factory=FusedParams)
 
     def __post_init__(self) -> None:
         if not 0 < self.min_depth_m < self.max_depth_m:
             raise ValueError(f"need 0 < min_depth_m < max_depth_m, got {self.min_depth_m}, {self.max_depth_m}")
         if self.stereo.block_size % 2 == 0 or self.stereo.block_size < 1:
             raise ValueError(f"stereo.block_size must be odd and positive, got {self.stereo.block_size}")
+        if self.fused.max_disagreement_m < 0:
+            raise ValueError("depth.fused.max_disagreement_m must be >= 0 (0 = off), "
+                             f"got {self.fused.max_disagreement_m}")
         if self.vggt.resolution % 14:
             raise ValueError(f"vggt.resolution must be a multiple of 14 (VGGT's patch), got {self.vggt.resolution}")
 

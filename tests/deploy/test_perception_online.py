@@ -207,3 +207,40 @@ def test_one_camera_with_sensor_depth_perceives_the_cup_and_stereo_refuses_it():
         w.close()
     assert one.cams == ["cam0"] and frame.labels.shape[0] == 1 and frame.visible
     assert np.linalg.norm(np.median(frame.manipulated, axis=0)[:2] - cup[:2]) < 0.03
+
+
+def test_fused_depth_online_keeps_the_sensor_and_falls_back_on_stereo_in_its_holes():
+    """depth.backend=fused online: with the depth cameras' frames the cup is where the sensor
+    puts it; where the sensor returns nothing at all, stereo's depth still places it."""
+    from dataclasses import replace
+
+    import pytest
+
+    from deploy.config import DeployParams
+    from deploy.interfaces import make_adapter
+    from deploy.perception_online import OnlinePerception
+    from pipeline.depth.config import DepthParams
+    from sim.config import SimConfig
+    from sim.robot_env import RobotWorld
+
+    w = RobotWorld("stack", 100_001, SimConfig(distractors=(2, 2)))
+    try:
+        rig, p = w.rig(), DeployParams()
+        cams = {c: make_adapter("camera", "sim", p, world=w, camera=c) for c in rig.camera_names}
+        rgbs = {c: cam.read()[1] for c, cam in cams.items()}
+        depths = {c: cam.read_depth()[1] for c, cam in cams.items()}
+        cup = w.object_poses()[0][:3, 3]
+        fused_p = replace(DepthParams(), backend="fused")
+        online = OnlinePerception(rig, w.scene.prompts, depth_params=fused_p)
+        assert online.needs_depth and online.pair is not None
+        both = online.step(rgbs, seed=3, depths=depths)
+        blind = online.step(rgbs, seed=3, depths={c: np.zeros_like(d) for c, d in depths.items()})
+        stereo = OnlinePerception(rig, w.scene.prompts).step(rgbs, seed=3)
+        with pytest.raises(ValueError, match="depth.backend=fused, but no depth frame for cam1"):
+            online.step(rgbs, seed=3, depths={"cam0": depths["cam0"]})
+    finally:
+        w.close()
+    assert both.visible and blind.visible
+    assert np.linalg.norm(np.median(both.manipulated, axis=0)[:2] - cup[:2]) < 0.03
+    # a blind sensor leaves stereo's depth alone: the same cloud as stereo's
+    assert np.array_equal(blind.point_cloud, stereo.point_cloud)

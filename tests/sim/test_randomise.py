@@ -105,3 +105,39 @@ def test_a_randomised_rig_is_recorded_as_the_episodes_own_calibration(tmp_path: 
         read_episode_rig(eps[0].dir)
     assert not validate(task_dir).ok
     assert rig_figures(dict(parallel))["convergence_deg"] == pytest.approx(0.0, abs=1e-3)
+
+
+def _without_clutter(xml: str) -> str:
+    import re
+
+    return re.sub(r'\n    <body name="distractor\d+".*?</body>', "", xml, flags=re.S)
+
+
+def test_randomised_clutter_varies_count_kind_and_shade_and_keeps_the_rest_of_the_scene():
+    import colorsys
+
+    from sim.clutter import DISTRACTOR_COLOURS, MORE_KINDS
+    from sim.demos import _build
+    from sim.randomise import randomised
+    from sim.tasks import world_for
+
+    counts, kinds = [], set()
+    clutter = SimConfig(randomise=RandomiseConfig(distractors=True, distractor_count=(0, 6)))
+    for seed in range(40):
+        plain, *_ = _build("stack", 0, seed, SimConfig(), "demonstrator", world_for("stack"))
+        cfg, look, drawn = randomised(clutter, seed)
+        varied, model, _, _ = _build("stack", 0, seed, cfg, "demonstrator", world_for("stack"), look)
+        # the task objects, the hand and the room are drawn as without it: only the clutter differs
+        assert varied.objects == plain.objects and _without_clutter(varied.xml) == _without_clutter(plain.xml)
+        assert drawn["look"] == {"clutter_seed": look.clutter_seed}
+        counts.append(len(varied.distractors))
+        for d in varied.distractors:
+            kinds.add(d["kind"])
+            # a palette colour's hue in its own shade: no distractor takes a task object's colour word
+            hue = colorsys.rgb_to_hsv(*d["rgb"])[0]
+            assert hue == pytest.approx(colorsys.rgb_to_hsv(*DISTRACTOR_COLOURS[d["colour"]])[0], abs=1e-6)
+            assert model.geom(d["name"]).rgba[:3] == pytest.approx(d["rgb"], abs=1e-6)
+    assert min(counts) <= 1 and max(counts) >= 5, counts  # the usual clutter has 2 or 3
+    assert kinds & set(MORE_KINDS) and len(kinds) >= 6, kinds
+    with pytest.raises(ValueError, match="distractor_count"):
+        RandomiseConfig(distractors=True, distractor_count=(4, 2))
