@@ -147,6 +147,29 @@ stages:
         - metrics/quality/${key}.json:
             cache: false
 
+  # reports/rigs.md: each world's stage figures on every rig a task runs it on (stack,
+  # stack_converging, stack_randomised), beside perception's targets on any rig (docs/sim.md)
+  rigs:
+    cmd: python -m stages.rigs
+    deps:
+      - stages/rigs.py
+      - pipeline/rigs.py
+      - pipeline/tasks.py
+      - metrics/depth
+      - metrics/masks
+      - metrics/clouds
+      - metrics/trajectories
+      - metrics/evaluate
+    params:
+      - tasks
+      - depth.backend
+    outs:
+      - reports/rigs.md:
+          cache: false
+    metrics:
+      - metrics/rigs.json:
+          cache: false
+
   # ---------------------------------------------------------------- tactile prior
   tactile_corpus:
     cmd: python -m stages.tactile_corpus

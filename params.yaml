@@ -527,6 +527,7 @@ paper:
   # geometry over the val seeds (tools/view_check.py): the cup starts partly outside it in 2 of 20
   view_generalisation:
     task: stack
-    # ours@sensor: the same policy, perceiving online with the depth sensor's frames (any view)
-    variants: [ours, ours@sensor]
+    # ours@sensor: the same policy, perceiving online with the depth sensor's frames (any view);
+    # ours@fused: the sensor's frames with stereo in their holes (depth.backend fused)
+    variants: [ours, ours@sensor, ours@fused]
     camera_override: {camera: cam1, pos: [0.40, -0.32, 0.30], lookat: [0.10, 0.02, 0.02], fovy_deg: 40}

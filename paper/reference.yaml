@@ -72,6 +72,11 @@ tables:
          metrics: metrics/paper/view_generalisation.json,
          trials: "reports/paper/view_generalisation/stack/ours@sensor/trials.json",
          depth_backend: "sensor (online only; trained on stereo)", paper: 1.00, paper_trials: 10}
+      # beyond the paper's table: the sensor's frames with stereo in their holes (depth.backend fused)
+      - {task: stack, row: ours_novel_view_fused, variant: "ours@fused", title: "Ours, novel view, online fused depth",
+         metrics: metrics/paper/view_generalisation.json,
+         trials: "reports/paper/view_generalisation/stack/ours@fused/trials.json",
+         depth_backend: "fused (online only; trained on stereo)", paper: null}
 
   - key: depth
     title: "Depth analysis (the paper's Table VI): sensor depth against the default depth"

@@ -118,7 +118,7 @@ def _centre_height(gtype: str, size: tuple) -> float:
 
 def _place(rng: np.random.Generator, occ: Occupancy, cfg: SimConfig, gtype: str, footprint: str,
            ranges: tuple[U, ...]) -> tuple | None:
-    """(x, y, yaw, size) of one object clear of ``occ`` and inside every view, or None."""
+    """(centre, yaw, size) of one object clear of ``occ`` and inside every view, or None."""
     for _ in range(200):
         x = rng.uniform(-0.30, 0.30)
         y = rng.uniform(-0.22, 0.32)
@@ -127,7 +127,7 @@ def _place(rng: np.random.Generator, occ: Occupancy, cfg: SimConfig, gtype: str,
         fp = ("rect", x, y, size[0], size[1], yaw) if footprint == "rect" else ("circle", x, y, size[0])
         if occ.free(fp, margin=0.03) and in_view(cfg, (x, y, size[-1])):
             occ.add(fp)
-            return x, y, yaw, size
+            return (x, y, _centre_height(gtype, size)), yaw, size
     return None  # table too full: one distractor fewer
 
 
@@ -149,12 +149,11 @@ def distractors(rng: np.random.Generator, occ: Occupancy, keepout: list[tuple], 
     for i in range(n):
         kind = list(KINDS)[int(rng.integers(len(KINDS)))]
         colour = colours[i % len(colours)]
-        gtype, footprint, ranges = KINDS[kind]
-        placed = _place(rng, occ, cfg, gtype, footprint, ranges)
+        gtype = KINDS[kind][0]
+        placed = _place(rng, occ, cfg, *KINDS[kind])
         if placed is None:
             continue
-        x, y, yaw, size = placed
-        pos = (x, y, _centre_height(gtype, size))
+        pos, yaw, size = placed
         xml.append(_body(f"distractor{i}", gtype, pos, yaw, size, f'material="mat_{colour.replace(" ", "_")}"'))
         info.append({"name": f"distractor{i}", "kind": kind, "colour": colour, "pos": list(pos), "size": list(size)})
     return "".join(xml), info
@@ -175,14 +174,12 @@ def varied_distractors(rng: np.random.Generator, occ: Occupancy, keepout: list[t
         colour = colours[int(rng.integers(len(colours)))]
         h, sat, val = colorsys.rgb_to_hsv(*DISTRACTOR_COLOURS[colour])
         rgb = colorsys.hsv_to_rgb(h, sat * rng.uniform(0.75, 1.0), min(1.0, val * rng.uniform(0.7, 1.1)))
-        gtype, footprint, ranges = kinds[kind]
-        placed = _place(rng, occ, cfg, gtype, footprint, ranges)
+        placed = _place(rng, occ, cfg, *kinds[kind])
         if placed is None:
             continue
-        x, y, yaw, size = placed
-        pos = (x, y, _centre_height(gtype, size))
+        pos, yaw, size = placed
         name = f"distractor{i}"
-        xml.append(_body(name, gtype, pos, yaw, size, f'rgba="{_f(*rgb, 1)}"'))
+        xml.append(_body(name, kinds[kind][0], pos, yaw, size, f'rgba="{_f(*rgb, 1)}"'))
         info.append({"name": name, "kind": kind, "colour": colour, "rgb": [float(c) for c in rgb],
                      "pos": list(pos), "size": list(size)})
     return "".join(xml), info

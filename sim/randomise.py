@@ -9,8 +9,9 @@ demonstration seen differently.
 Cameras: each one sits on a sphere around its own look-at point (the workspace's centre, jittered)
 at its own azimuth, elevation and distance; cam0 and cam1 are ``separation_deg`` apart in
 azimuth, around the rig's middle azimuth. So a draw is anything from a narrow pair to a strongly
-converging one: the optical axes meet at about the separation, and the baseline is the chord
-between the two (about 2 d cos(elevation) sin(separation / 2): 5 to 60 cm with the default ranges).
+converging one: the angle between the optical axes is a little less than the separation (the
+cameras look down; 8-41 deg over the default ranges), and the baseline is the chord between the
+two (about 2 d cos(elevation) sin(separation / 2): 5 to 60 cm with the default ranges).
 The task objects keep their colours (the prompts name them); the table and floor take muted
 colours only, so no surface takes a task object's colour word. The clutter (``distractors``)
 draws its count, kinds and shades from a seed of its own (``Look.clutter_seed``), after the
@@ -57,8 +58,9 @@ def _muted(rng: np.random.Generator, value: tuple[float, float]) -> tuple[float,
 
 
 def episode_look(r: RandomiseConfig, rng: np.random.Generator) -> Look:
-    """The lights (r.lights), textures (r.textures) and clutter (r.distractors) of one episode;
-    each switch draws after those before it, so turning one on leaves the others' draws as they were."""
+    """The textures (r.textures), lights (r.lights) and clutter (r.distractors) of one episode,
+    drawn in that order; the clutter's seed comes last, so turning it on leaves the others' draws
+    as they were."""
     look = Look()
     if r.textures:
         look = replace(look, table_rgb=_muted(rng, (0.35, 0.75)), table_repeat=int(rng.integers(1, 8)),

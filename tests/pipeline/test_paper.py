@@ -84,13 +84,16 @@ def test_the_shipped_reference_holds_only_the_numbers_our_issues_give():
         ("view_generalisation", "stack", "ours_novel_view_sensor"): 1.0,
         ("depth", "stack", "sensor_depth"): 0.6, ("depth", "texture_sort", "sensor_depth"): 0.5,
         ("depth", "texture_sort", "default_depth"): 0.9}
-    # Table III: Texture Sort and, beyond the paper, Weight Sort (null); every other cell is there, as null
-    assert len(numbers) == 12 + 6 + 3 + 3 + 2 + 4
+    # Table III: Texture Sort and, beyond the paper, Weight Sort (null); view generalisation with
+    # fused depth beyond the paper (null); every other cell is there, as null
+    assert len(numbers) == 12 + 6 + 3 + 3 + 3 + 4
     view = next(t for t in ref.tables if t.key == "view_generalisation").rows[0]
     assert view.paper_trials == 10 and view.metrics == "metrics/paper/view_generalisation.json"
     assert view.trials == "reports/paper/view_generalisation/stack/ours/trials.json"
     sensor = next(t for t in ref.tables if t.key == "view_generalisation").rows[1]
     assert sensor.variant == "ours@sensor" and sensor.depth_backend.startswith("sensor")
+    fused = next(t for t in ref.tables if t.key == "view_generalisation").rows[2]
+    assert fused.variant == "ours@fused" and fused.paper is None and fused.depth_backend.startswith("fused")
 
 
 @pytest.mark.parametrize("edit, message", [
