@@ -12,7 +12,8 @@ targets perception is held to on any rig (issue 19):
   (on every rig);
 - closed loop: Ours' success within the interval of the world's nominal rig.
 
-No stage's figures are recomputed here: a figure a task has no metrics for reads "-".
+No stage's figures are recomputed here: a figure a task has no metrics for reads "-"; a metrics
+file that is there but broken is an error naming it.
 """
 
 from __future__ import annotations
@@ -74,11 +75,21 @@ def rig_groups(tasks: Mapping[str, TaskSpec]) -> dict[str, list[str]]:
     return out
 
 
+class RigsInputError(ValueError):
+    """A metrics file the report reads is not JSON of the stages' shape; the message names it."""
+
+
 def _read(path: Path) -> dict:
+    """A stage's metrics, or {} where that stage has not run for the task (its figures read "-")."""
     try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
         return {}
+    except (OSError, json.JSONDecodeError) as e:
+        raise RigsInputError(f"{path}: not readable as JSON ({e}); re-run the stage that writes it") from None
+    if not isinstance(doc, dict):
+        raise RigsInputError(f"{path}: expected a JSON object of figures, got {type(doc).__name__}")
+    return doc
 
 
 def rig_rows(tasks: Mapping[str, TaskSpec], names: list[str], metrics: Path = Path("metrics"),

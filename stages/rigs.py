@@ -51,7 +51,7 @@ def run(root: Path = Path(".")) -> dict:
 def main() -> None:
     try:
         out = run()
-    except ParamsError as e:
+    except (ParamsError, rigs.RigsInputError) as e:
         raise SystemExit(f"error: {e}") from None
     failed = [f"{c['task']} {c['figure']}" for w in out.values() for c in w["checks"] if c["ok"] is False]
     print(f"{REPORT_MD}: {len(out)} world(s); targets missed: {', '.join(failed) or 'none'}", file=sys.stderr)

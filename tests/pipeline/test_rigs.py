@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from pipeline.rigs import checks, render_markdown, rig_groups, rig_label, rig_rows
+import pytest
+
+from pipeline.rigs import RigsInputError, checks, render_markdown, rig_groups, rig_label, rig_rows
 from pipeline.tasks import TaskSpec
 
 TASKS = {
@@ -49,3 +51,7 @@ def test_rig_rows_mark_each_target_and_say_what_is_missing(tmp_path: Path):
     # a task without metrics reads "-", never an error
     (tmp_path / "depth" / "stack_randomised.json").unlink()
     assert rig_rows(TASKS, ["stack_randomised"], tmp_path)[0].figures["object depth err mm"] is None
+    # a metrics file that is there but broken is named, not read as missing
+    (tmp_path / "trajectories" / "stack_randomised.json").write_text("{not json")
+    with pytest.raises(RigsInputError, match=r"trajectories/stack_randomised.json: not readable as JSON"):
+        rig_rows(TASKS, ["stack_randomised"], tmp_path)
