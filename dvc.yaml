@@ -348,6 +348,8 @@ stages:
         - train.workers
         - train.nproc
         - train.mirror_x
+        - train.keyframe_repeat
+        - train.keyframe_quantile
         - train.variants.${key}
       outs:
         - models/${key}/train:

@@ -411,6 +411,10 @@ policy:
   # 3000 with dropout 0.5, against the mean's 4 and 5: not the default
   tactile_pooling: mean
   tactile_dropout: 0.0  # on the pooled ViT features, in training only
+  # each pad's imprint spread beside its force totals, per task name (variants with touch only).
+  # Texture Sort, val seeds 104000-104009, Ours, 1000 steps (docs/status.md, stop 43): 10 of 10
+  # with it, against 4 of 10 without; held-out first picks sent to the demonstrated side 0.84 (0.68)
+  tactile_imprint: {default: false, texture_sort: true, texture_sort_sensor: true}
   use_state: true
   n_obs_steps: 2
   horizon: 16
@@ -452,6 +456,12 @@ train:
   # all round, its layout x-symmetric
   mirror_x: {default: 0.0, stack: 0.5, stack_single_view: 0.5, stack_converging: 0.5, stack_randomised: 0.5, pour: 0.5,
     sweep: 0.5}
+  # keyframe-focused sampling (ocra_train/keyframes.py): the train windows above this quantile of
+  # surprise (the chunk's translation against the observed velocity carried on) are drawn
+  # 1 + keyframe_repeat times an epoch. Texture Sort, with the imprint, val seeds 104000-104019:
+  # 20 of 20; held-out first picks to the demonstrated side 0.92 against 0.84 without (stop 43)
+  keyframe_repeat: {default: 0, texture_sort: 3, texture_sort_sensor: 3}
+  keyframe_quantile: 0.75
   log_every: 25
   val_every: 250
   eval_stride: 2

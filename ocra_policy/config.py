@@ -70,6 +70,9 @@ class PolicyConfig:
     # means, 16x the size; keeps where on the pad a contact pattern sits)
     tactile_pooling: Literal["mean", "grid4"] = "mean"
     tactile_dropout: float = 0.0  # on the pooled ViT features, in training only
+    # each pad's imprint spread (over the force field's rows and columns, mm) beside its force
+    # totals (models.tactile_encoder.pad_summary); params.yaml: per task name
+    tactile_imprint: bool = False
     use_state: bool = True  # the object's current pose (translation + 6D rotation) as input
     n_obs_steps: int = 2
     horizon: int = 16
@@ -151,6 +154,8 @@ class PolicyConfig:
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["cameras"], d["unet_dims"] = list(self.cameras), list(self.unet_dims)
+        if not self.tactile_imprint:  # written only when on: a policy without it keeps its bytes and run hash
+            del d["tactile_imprint"]
         return {"schema": POLICY_SCHEMA, **d}
 
     @classmethod
@@ -189,6 +194,8 @@ class PolicyParams(PolicyConfig):
 
     # actions executed per chunk; per task name, "default" for the others
     n_action_steps: dict[str, int] = field(default_factory=lambda: {"default": 8, "weight_sort": 4})
+    # the pads' imprint spreads as policy inputs; per task name, "default" for the others
+    tactile_imprint: dict[str, bool] = field(default_factory=lambda: {"default": False})
     tactile_encoder: str = "models/tactile_encoder"  # pretrained TactileViT (config.json + safetensors)
 
     def __post_init__(self) -> None:
@@ -207,6 +214,11 @@ class PolicyParams(PolicyConfig):
                     f"n_action_steps.{task}={n}: need 1 <= n <= horizon - n_obs_steps + 1 "
                     f"= {self.horizon - self.n_obs_steps + 1}"
                 )
+        if "default" not in self.tactile_imprint:
+            raise ValueError("tactile_imprint needs a 'default' entry")
+        for task, on in self.tactile_imprint.items():
+            if not isinstance(on, bool):
+                raise ValueError(f"tactile_imprint.{task}: true or false, got {on!r}")
         down = 2 ** (len(self.unet_dims) - 1)
         if self.horizon % down:
             raise ValueError(f"horizon {self.horizon} must be a multiple of {down} (U-Net downsamplings)")
@@ -224,7 +236,10 @@ class PolicyParams(PolicyConfig):
         unknown = sorted(set(set_by_training_fields) - {f.name for f in dataclasses.fields(PolicyConfig)} - set(mine))
         if unknown:
             raise TypeError(f"checkpoint_config: unknown field(s) {unknown}")
-        mine.update(n_action_steps=self.action_steps_for(task), unet_dims=tuple(self.unet_dims))
+        # the imprint is the touch's: a variant without touch keeps its config (and run hash)
+        imprint = self.tactile_imprint.get(task, self.tactile_imprint["default"]) and mine["tactile"] != "none"
+        mine.update(n_action_steps=self.action_steps_for(task), unet_dims=tuple(self.unet_dims),
+                    tactile_imprint=imprint)
         return PolicyConfig(**mine, variant=variant, task=task, **set_by_training_fields)
 
 

@@ -48,7 +48,7 @@ PROGRAM_FILES = {"encoder": "encoder.pt2", "denoiser": "denoiser.pt2"}
 MAX_BATCH = 256
 # the encoder program's tactile inputs, in place of observation.tactile's force fields
 TACTILE_VIT_INPUT = "tactile.vit_input"  # (B, tactile_obs_steps, pads, 3, s, s): prepare_force_fields
-TACTILE_TOTALS_INPUT = "tactile.totals"  # (B, tactile_obs_steps, pads, 3) newtons
+TACTILE_TOTALS_INPUT = "tactile.totals"  # (B, tactile_obs_steps, pads, 3 or 5): pad_summary
 
 
 def vit_config(config: PolicyConfig) -> TactileViTConfig:
@@ -67,7 +67,8 @@ def encoder_inputs(config: PolicyConfig, batch: Mapping[str, torch.Tensor]) -> d
             if v.ndim != 6 or v.shape[2] != config.n_pads:
                 raise ValueError(f"{TACTILE}: expected (B, n_obs, {config.n_pads}, 3, h, w) force fields, got {tuple(v.shape)}")
             B, S, k = v.shape[0], v.shape[1], config.tactile_obs_steps
-            x, totals = prepare_force_fields(v[:, S - k :].flatten(0, 1), config.tactile_cell_mm, vit_config(config))
+            x, totals = prepare_force_fields(v[:, S - k :].flatten(0, 1), config.tactile_cell_mm, vit_config(config),
+                                             config.tactile_imprint)
             out[TACTILE_VIT_INPUT] = x.reshape(B, k, *x.shape[1:])
             out[TACTILE_TOTALS_INPUT] = totals.reshape(B, k, *totals.shape[1:])
         else:

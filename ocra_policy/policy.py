@@ -24,7 +24,7 @@ from ocra_policy.config import PolicyConfig
 from ocra_policy.models.fusion import make_fusion
 from ocra_policy.models.point_encoder import PointCloudEncoder
 from ocra_policy.models.rgb_encoder import RGBEncoder, crop_images
-from ocra_policy.models.tactile_encoder import TactileEncoder
+from ocra_policy.models.tactile_encoder import TactileEncoder, summary_size
 from ocra_policy.models.tactile_vit import TactileViTConfig
 from ocra_policy.models.unet1d import ConditionalUnet1D
 from ocra_policy.normalize import Normalizer
@@ -97,7 +97,7 @@ class DiffusionPolicy(nn.Module):
             vit_cfg = TactileViTConfig.from_dict(c.tactile_vit) if c.tactile_vit else TactileViTConfig()
             self.tactile_encoder = seeded(3, lambda: TactileEncoder(
                 vit_cfg, visual_dim, c.n_pads, c.tactile_cell_mm, c.tactile_finetune, c.tactile_pooling,
-                c.tactile_dropout
+                c.tactile_dropout, c.tactile_imprint
             ))
             self.fusion = seeded(4, lambda: make_fusion(c.fusion, visual_dim, c.resfilm_alpha == "per_channel"))
             step_dim = self.fusion.out_dim
@@ -129,8 +129,8 @@ class DiffusionPolicy(nn.Module):
         return points.reshape(B * S, -1, C)
 
     def _normalize_pad_totals(self, features: torch.Tensor) -> torch.Tensor:
-        """Tactile features with their trailing pad totals (newtons) normalised by the train statistics."""
-        n = 3 * self.config.n_pads
+        """Tactile features with their trailing pad summaries (totals, spreads) normalised by the train statistics."""
+        n = summary_size(self.config.tactile_imprint) * self.config.n_pads
         if TACTILE_TOTALS not in self.normalizer:
             raise KeyError(f"the normaliser has no '{TACTILE_TOTALS}' statistics: retrain this checkpoint")
         return torch.cat([features[..., :-n], self.normalizer.normalize(TACTILE_TOTALS, features[..., -n:])], dim=-1)

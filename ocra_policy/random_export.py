@@ -23,6 +23,7 @@ def write_random_policy(directory: str | Path, seed: int = 0, programs: bool = T
     from ocra_policy.config import PolicyConfig
     from ocra_policy.normalize import Normalizer, compute_stats
     from ocra_policy.observation import ACTION, MOTION, POINT_CLOUD, SCENE_CLOUD, STATE, TACTILE_TOTALS
+    from ocra_policy.models.tactile_encoder import summary_size
     from ocra_policy.policy import DiffusionPolicy
 
     cfg = PolicyConfig(**{"tactile": "none", "task": "stack", **config})
@@ -33,7 +34,8 @@ def write_random_policy(directory: str | Path, seed: int = 0, programs: bool = T
     pts = np.c_[rng.uniform([-0.3, -0.2, 0], [0.3, 0.3, 0.2], (256, 3)), rng.integers(1, 3, (256, 1))]
     state = np.c_[rng.uniform([-0.3, -0.2, 0], [0.3, 0.3, 0.2], (256, 3)), np.tile([1, 0, 0, 0, 1, 0], (256, 1))]
     motion = act[:, :9]  # per-step object motion between observations, same layout as the action's pose part
-    totals = rng.uniform(0, 8, (256, 3 * cfg.n_pads))  # per-pad (normal, shear) totals, newtons
+    # per-pad summaries: (normal, shear) totals in newtons, and the imprint's spreads (pad_summary)
+    totals = rng.uniform(0, 8, (256, summary_size(cfg.tactile_imprint) * cfg.n_pads))
     stats = {ACTION: compute_stats(act), STATE: compute_stats(state), POINT_CLOUD: compute_stats(pts),
              SCENE_CLOUD: compute_stats(pts[:, :3]), MOTION: compute_stats(motion), TACTILE_TOTALS: compute_stats(totals)}
     modes = {k: "min_max" for k in stats}

@@ -75,6 +75,11 @@ class TrainParams:
     # one per task name ("default" for the others); 0 = off. Only for x-symmetric tasks
     # (ocra_train.augment); every variant alike (images flipped with the cameras swapped, the pads swapped)
     mirror_x: float | dict[str, float] = field(default_factory=lambda: {"default": 0.0})
+    # keyframe-focused sampling (ocra_train.keyframes): the train windows whose demonstrated
+    # motion the observed velocity predicts worst, those above keyframe_quantile, are drawn
+    # 1 + keyframe_repeat times an epoch; one count, or one per task name; 0 = off
+    keyframe_repeat: int | dict[str, int] = field(default_factory=lambda: {"default": 0})
+    keyframe_quantile: float = 0.9
     # variants to train, per task name ("default" for the others); names from VARIANTS
     variants: dict[str, list[str]] = field(
         default_factory=lambda: {
@@ -101,6 +106,11 @@ class TrainParams:
         for where, frac in _each_task(self.mirror_x, "mirror_x"):
             if isinstance(frac, bool) or not isinstance(frac, (int, float)) or not 0.0 <= frac <= 1.0:
                 raise ValueError(f"{where}: a fraction of windows in [0, 1], got {frac!r}")
+        for where, n in _each_task(self.keyframe_repeat, "keyframe_repeat"):
+            if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+                raise ValueError(f"{where}: extra draws of a keyframe window an epoch, a whole number >= 0, got {n!r}")
+        if not 0.0 < self.keyframe_quantile < 1.0:
+            raise ValueError(f"keyframe_quantile: a quantile of the windows' surprise, in (0, 1); got {self.keyframe_quantile!r}")
         for task, names in self.variants.items():
             unknown = [n for n in names if n not in VARIANTS]
             if unknown:
@@ -114,6 +124,9 @@ class TrainParams:
 
     def mirror_for(self, task: str) -> float:
         return float(_for_task(self.mirror_x, task))
+
+    def keyframe_repeat_for(self, task: str) -> int:
+        return int(_for_task(self.keyframe_repeat, task))
 
 
 def _each_task(value, key: str) -> list[tuple[str, object]]:

@@ -56,6 +56,8 @@ def cache_tactile_features(policy, data: dict[str, torch.Tensor], batch: int = 6
 
     # variants with the same frozen ViT on the same frames (Ours, Ours w/o fusion) share them
     extra = f"vit_features pads {enc.n_pads} cell_mm {enc.cell_mm!r} pooling {enc.pooling} batch {batch}"
+    if enc.imprint:  # named only when on: the memo's other keys stay as they were
+        extra += " imprint"
     return memo_features(enc.vit, tac, compute, extra)
 
 

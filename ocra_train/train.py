@@ -33,6 +33,8 @@ from pipeline import store
 from pipeline.progress import progress_bar
 from ocra_train.augment import TACTILE_FEATURES_MIRRORED, mirror_camera_pairs, mirror_force_fields, mirror_x
 from ocra_train.checkpoint import load_checkpoint, save_checkpoint
+from ocra_train.keyframes import training_epoch_rows
+from ocra_train.loss_curves import plot_losses, write_loss_csv
 from ocra_train.tactile_features import cache_tactile_features
 from ocra_policy.weights import EMA_NAME, NORMALIZER_NAME, WEIGHTS_NAME, save_weights
 from ocra_train.config import TrainParams
@@ -78,7 +80,8 @@ def build_policy(config: PolicyConfig, dataset_path: Path, tactile_checkpoint: s
     if config.uses_tactile:
         # mean/std: the weight's shear (0.6 N empty vs 3 N weighted on Weight Sort) becomes a
         # unit-scale input beside the grip's 5-9 N normal force instead of a few hundredths
-        stats[TACTILE_TOTALS], modes[TACTILE_TOTALS] = tactile_totals_stats(dataset_path), "mean_std"
+        stats[TACTILE_TOTALS] = tactile_totals_stats(dataset_path, config.tactile_imprint, config.tactile_cell_mm)
+        modes[TACTILE_TOTALS] = "mean_std"
     norm = Normalizer.from_stats(stats, modes, identity_features={POINT_CLOUD: [3]}, pinned=[ACTION])
     torch.manual_seed(seed)
     policy = DiffusionPolicy(config, norm)
@@ -159,12 +162,16 @@ def make_optimizer(policy: DiffusionPolicy, params: list, train: TrainParams) ->
 def run_hash(config: PolicyConfig, train: TrainParams, dataset_path: Path, encoder: Path | None = None) -> str:
     """What a finished run is reused for: its config, the train params that change the result,
     the dataset and, for variants that start from it, the pretrained tactile encoder."""
-    skip = ("variants", "mirror_x", "threads", "workers", "checkpoint_every", "nproc")
+    skip = ("variants", "mirror_x", "threads", "workers", "checkpoint_every", "nproc", "keyframe_repeat",
+            "keyframe_quantile")
     tp = {k: v for k, v in train.__dict__.items() if k not in skip}
     tp["steps"] = train.steps_for(config.task)  # this run's own count: other tasks' runs keep their hash
     mirror = mirror_fraction(config, train)
     if mirror > 0:  # only this run's own fraction: a run without it keeps its hash
         tp["mirror_x"] = mirror
+    repeat = train.keyframe_repeat_for(config.task)
+    if repeat > 0:  # likewise: a run without keyframes keeps its hash
+        tp["keyframes"] = {"repeat": repeat, "quantile": train.keyframe_quantile}
     key = {"config": config.to_dict(), "train": tp, "dataset": store.hash_path(dataset_path)}
     if mirror > 0 and (config.obs == "rgb" or config.uses_tactile):
         key["mirror_inputs"] = MIRROR_INPUTS_VERSION
@@ -194,11 +201,15 @@ def camera_mirror_pairs(config: PolicyConfig, mirror: float, rig) -> dict[str, s
     return mirror_camera_pairs(rig, config.cameras)
 
 
-def _batch_rows(n_windows: int, batch_size: int, seed: int, step: int) -> torch.Tensor:
-    per_epoch = max(1, n_windows // batch_size)
+def _batch_rows(rows: int | torch.Tensor, batch_size: int, seed: int, step: int) -> torch.Tensor:
+    """The step's batch from an epoch's shuffle of `rows`: a window count (each window once), or
+    the rows an epoch draws from (ocra_train.keyframes.epoch_rows: keyframes repeated)."""
+    n = rows if isinstance(rows, int) else len(rows)
+    per_epoch = max(1, n // batch_size)
     epoch, k = divmod(step, per_epoch)
-    perm = torch.randperm(n_windows, generator=torch.Generator().manual_seed(seed * 1_000_003 + epoch))
-    return perm[k * batch_size : (k + 1) * batch_size]
+    perm = torch.randperm(n, generator=torch.Generator().manual_seed(seed * 1_000_003 + epoch))
+    batch = perm[k * batch_size : (k + 1) * batch_size]
+    return batch if isinstance(rows, int) else rows[batch]
 
 
 @torch.no_grad()
@@ -263,8 +274,11 @@ def train_variant(
                      cpu_s=cpu_before + time.process_time() - cpu_start)
         save_checkpoint(ckpt_dir, policy, ema.model, opt, state)
 
-    loop = _Loop(policy, ema, opt, params, ds_train, ds_val, extra, mirror, camera_mirror_pairs(config, mirror, rig), world,
-                 train.steps_for(task))
+    epoch, n_keyframes = training_epoch_rows(open_dataset(dataset_path)[0], ds_train.windows, config.n_obs_steps,
+                                             config.n_action_steps, train.keyframe_quantile,
+                                             train.keyframe_repeat_for(task))
+    loop = _Loop(policy, ema, opt, params, ds_train, ds_val, extra, mirror, camera_mirror_pairs(config, mirror, rig),
+                 world, train.steps_for(task), epoch)
     loop.run(train, state, save, f"train {task}/{variant}")
     wall = wall_before + time.perf_counter() - t_start  # across resumed sessions
     # CPU seconds of this process: on a shared machine wall time also counts other jobs
@@ -272,6 +286,7 @@ def train_variant(
     summary = {"run_hash": rh, "task": task, "variant": variant, "steps": loop.steps, "train_wall_s": wall,
                "train_cpu_s": cpu, "threads": torch.get_num_threads(), **_final_losses(state),
                "train_windows": len(ds_train), "val_windows": len(ds_val), "alpha": _resfilm_alpha(ema.model),
+               **({"keyframe_windows": n_keyframes} if n_keyframes else {}),
                "train_loss": state["train_loss"], "val_loss": state["val_loss"]}
     if world.size > 1:  # one process's summary stays as it was
         summary["processes"] = world.size
@@ -299,13 +314,14 @@ class _Loop:
     camera_pairs: dict | None
     world: World
     steps: int  # the task's (TrainParams.steps_for)
+    epoch: int | torch.Tensor  # what an epoch draws from (_batch_rows)
 
     def step(self, train: TrainParams, step: int, loss_fn) -> float:
         """One optimiser step; returns the global batch's loss."""
         torch.manual_seed(step_seed(train.seed, step, self.world))
         for g in self.opt.param_groups:
             g["lr"] = train.lr * g["lr_scale"] * lr_factor(step, train.warmup_steps, self.steps)
-        rows, weight = rank_rows(_batch_rows(len(self.ds_train), train.batch_size, train.seed, step), self.world)
+        rows, weight = rank_rows(_batch_rows(self.epoch, train.batch_size, train.seed, step), self.world)
         batch = self.ds_train.batch(rows, self.extra)
         if self.mirror > 0:
             batch = mirror_x(batch, torch.rand(len(batch[ACTION])) < self.mirror, self.camera_pairs)
@@ -363,35 +379,3 @@ def _final_losses(state: dict) -> dict:
 def _resfilm_alpha(policy: DiffusionPolicy) -> float | None:
     alpha = getattr(getattr(policy, "fusion", None), "alpha", None)
     return None if alpha is None else float(alpha.detach().abs().mean())
-
-
-def write_loss_csv(path: Path, train_loss: list, val_loss: list) -> None:
-    """step,train_loss,val_loss (val_loss empty where it was not computed), for DVC plots."""
-    val = dict((int(s), v) for s, v in val_loss)
-    lines = ["step,train_loss,val_loss", *(f"{int(s)},{v:.6g},{'' if int(s) not in val else f'{val[int(s)]:.6g}'}"
-                                           for s, v in train_loss)]
-    with store.atomic_path(path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n")
-
-
-def plot_losses(path: Path, curves: dict[str, tuple[list, list]], title: str) -> None:
-    """Train (lines) and validation (markers) diffusion loss per variant, log scale."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
-    for i, (name, (tr, va)) in enumerate(curves.items()):
-        if tr:
-            ax.plot(*zip(*tr), color=f"C{i}", label=f"{name} train")
-        if va:
-            ax.plot(*zip(*va), "o--", color=f"C{i}", ms=4, label=f"{name} val (EMA)")
-    ax.set(xlabel="step", ylabel="diffusion loss", yscale="log", title=title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with store.atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)

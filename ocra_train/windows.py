@@ -41,16 +41,23 @@ def read_stats(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
     return {k: {s: np.asarray(group[f"stats/{k}/{s}"][...]) for s in STAT_NAMES} for k in STATS_KEYS}
 
 
-def tactile_totals_stats(path: str | Path) -> dict[str, np.ndarray]:
-    """Statistics of each pad's total force (pads * 3 features) over the TRAIN episodes' frames."""
+def tactile_totals_stats(path: str | Path, imprint: bool = False, cell_mm: float = 0.4) -> dict[str, np.ndarray]:
+    """Statistics of each pad's summary (pads * 3 totals, or 5 with the imprint's spreads:
+    models.tactile_encoder.pad_summary) over the TRAIN episodes' frames."""
     group, attrs = open_dataset(path)
     if f"data/{TACTILE}" not in group:
         raise DatasetError(f"{path}: dataset has no '{TACTILE}' (the task has no tactile_forces artifacts)")
     ends = np.asarray(group["meta/episode_ends"][...])
     starts = np.concatenate([[0], ends[:-1]])
     tac = group[f"data/{TACTILE}"]
-    totals = [np.asarray(tac[starts[e] : ends[e]], np.float64).sum(axis=(-1, -2)) for e in attrs["train_episodes"]]
-    return compute_stats(np.concatenate(totals).reshape(-1, int(np.prod(tac.shape[1:3]))))
+    if not imprint:
+        totals = [np.asarray(tac[starts[e] : ends[e]], np.float64).sum(axis=(-1, -2)) for e in attrs["train_episodes"]]
+        return compute_stats(np.concatenate(totals).reshape(-1, int(np.prod(tac.shape[1:3]))))
+    from ocra_policy.models.tactile_encoder import pad_summary
+
+    rows = [pad_summary(torch.from_numpy(np.asarray(tac[starts[e] : ends[e]], np.float32)), cell_mm, True).double()
+            for e in attrs["train_episodes"]]
+    return compute_stats(torch.cat(rows).flatten(1).numpy())
 
 
 def open_dataset(path: str | Path):

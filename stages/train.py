@@ -108,7 +108,7 @@ def longest_first(names: list[str], policy, train, task: str, frames: int) -> li
 def run(task: str, dataset: Path, out_dir: Path, metrics_file: Path, plots: Path,
         policy=None, train=None, variants: list[str] | None = None) -> dict:
     from ocra_train.distributed import barrier, world_from_env
-    from ocra_train.train import plot_losses
+    from ocra_train.loss_curves import plot_losses
     from pipeline.executor import default_workers, run_map
 
     policy = policy if policy is not None else load_section("policy")

@@ -6,8 +6,9 @@ chunk moves the same way.
 
     python tools/decision_check.py --task texture_sort --variant ours --variant ours_wo_tactile
 
-Texture Sort's side is chosen there (docs/status.md, Texture Sort): at chance on the held-out
-first-pick demonstrations, touch or not. It reads models/<task>/train/<variant>/ (EMA weights)
+Texture Sort's side is chosen there (docs/status.md, Texture Sort): near chance on the held-out
+first-pick demonstrations while the policy read only the ViT's pooled tokens (0.60-0.68), and
+0.92 since it reads the pads' imprint too (stop 43). It reads models/<task>/train/<variant>/ (EMA weights)
 and data/dataset/<task>.zarr, and prints one line per variant and split.
 """
 

@@ -53,17 +53,47 @@ def load_vit(kind: str, checkpoint: str | Path, seed: int = 0) -> TactileViT:
     raise ValueError(f"unknown tactile encoder kind {kind!r}")
 
 
+def summary_size(imprint: bool) -> int:
+    """Values per pad beside the ViT's features: the 3 force totals, and the imprint's 2 spreads."""
+    return 5 if imprint else 3
+
+
+def pad_summary(force_fields: torch.Tensor, cell_mm: float, imprint: bool = False) -> torch.Tensor:
+    """(B, pads, 3, h, w) newtons per cell -> (B, pads, 3 or 5): each pad's total (normal, shear_x,
+    shear_y) in newtons, then with `imprint` the spread of its normal load over the field's rows
+    (h) and over its columns (w): the load-weighted standard deviation of the cells' positions,
+    in mm (about 0 without contact).
+
+    The spread is the contact's extent, which the ViT's mean-pooled tokens mostly lose: Texture
+    Sort's hexagonal and octagonal prisms press flats 17.3 and 12.4 mm wide, and the spread over
+    the rows tells them apart where the mean of the tokens does not (docs/tactile.md)."""
+    fields = force_fields.float()
+    totals = fields.sum(dim=(-1, -2))
+    if not imprint:
+        return totals
+    load = fields[:, :, 0].clamp(min=0.0)  # (B, pads, h, w); a negative reading presses nothing
+    weights = load / (load.sum(dim=(-1, -2), keepdim=True) + 1e-6)
+    over_rows, over_columns = _spread(weights.sum(dim=-1), cell_mm), _spread(weights.sum(dim=-2), cell_mm)
+    return torch.cat([totals, torch.stack([over_rows, over_columns], dim=-1)], dim=-1)
+
+
+def _spread(profile: torch.Tensor, cell_mm: float) -> torch.Tensor:
+    """(..., n) weights summing to 1 (or 0) over n cells -> (...) their standard deviation, mm."""
+    at = torch.arange(profile.shape[-1], dtype=profile.dtype) * cell_mm
+    mean = (profile * at).sum(-1, keepdim=True)
+    return ((profile * (at - mean) ** 2).sum(-1) + 1e-12).sqrt()
+
+
 def prepare_force_fields(
-    force_fields: torch.Tensor, cell_mm: float, vit_config: TactileViTConfig
+    force_fields: torch.Tensor, cell_mm: float, vit_config: TactileViTConfig, imprint: bool = False
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(B, pads, 3, h, w) newtons per cell -> the ViT's input (B, pads, 3, s, s) and each pad's
-    total force (B, pads, 3) in newtons. Any pad resolution: the field is resampled to the ViT's
-    s x s grid here, so the networks (and the frozen encoder program) see one fixed shape."""
+    summary (B, pads, 3 or 5): `pad_summary`. Any pad resolution: the field is resampled to the
+    ViT's s x s grid here, so the networks (and the frozen encoder program) see one fixed shape."""
     B, pads = force_fields.shape[:2]
     c = vit_config
     x = tactile_input(force_fields.flatten(0, 1), kind=c.input_kind, cell_mm=cell_mm, size=c.image_size, scale=c.input_scale)
-    totals = force_fields.float().sum(dim=(-1, -2))
-    return x.reshape(B, pads, *x.shape[1:]), totals
+    return x.reshape(B, pads, *x.shape[1:]), pad_summary(force_fields, cell_mm, imprint)
 
 
 class TactileEncoder(nn.Module):
@@ -81,6 +111,7 @@ class TactileEncoder(nn.Module):
         trainable: bool = False,
         pooling: str = "mean",
         dropout: float = 0.0,
+        imprint: bool = False,
     ) -> None:
         super().__init__()
         if vit_config.input_kind != "force_field":
@@ -102,13 +133,15 @@ class TactileEncoder(nn.Module):
         self.project = nn.Sequential(nn.Linear(n_pads * self.vit_dim, out_dim), nn.LayerNorm(out_dim))
         # on the pooled ViT features, in training only (no weights: checkpoints load as before)
         self.feature_dropout = nn.Dropout(dropout) if dropout > 0 else nn.Identity()
-        self.load_project = nn.Linear(n_pads * 3, out_dim)
+        self.imprint = imprint  # the pads' summaries hold their imprint's spread (pad_summary)
+        self.summary_dim = summary_size(imprint)
+        self.load_project = nn.Linear(n_pads * self.summary_dim, out_dim)
         self.out_dim = out_dim
 
     @property
     def feature_dim(self) -> int:
-        """Size of the (cacheable) features of one frame: pooled ViT features + 3 totals per pad."""
-        return self.n_pads * (self.vit_dim + 3)
+        """Size of the (cacheable) features of one frame: pooled ViT features + each pad's summary."""
+        return self.n_pads * (self.vit_dim + self.summary_dim)
 
     def load_vit_weights(self, vit: TactileViT) -> None:
         state = {k: v for k, v in vit.state_dict().items() if not k.startswith(("decoder", "mask_token"))}
@@ -121,20 +154,20 @@ class TactileEncoder(nn.Module):
         return self
 
     def vit_features(self, force_fields: torch.Tensor) -> torch.Tensor:
-        """(B, pads, 3, h, w) -> (B, pads * (D + 3)): pooled ViT features, then pad totals in newtons."""
+        """(B, pads, 3, h, w) -> (B, pads * (D + 3 or 5)): pooled ViT features, then pad summaries."""
         if force_fields.ndim != 5 or force_fields.shape[1] != self.n_pads:
             raise ValueError(f"expected (B, {self.n_pads}, 3, h, w) force fields, got {tuple(force_fields.shape)}")
-        vit_input, totals = prepare_force_fields(force_fields, self.cell_mm, self.vit.config)
+        vit_input, summary = prepare_force_fields(force_fields, self.cell_mm, self.vit.config, self.imprint)
         with torch.set_grad_enabled(self.trainable and torch.is_grad_enabled()):
-            return self.features(vit_input, totals)
+            return self.features(vit_input, summary)
 
-    def features(self, vit_input: torch.Tensor, totals: torch.Tensor) -> torch.Tensor:
-        """`prepare_force_fields` output (B, pads, 3, s, s) + (B, pads, 3) -> (B, pads * (D + 3))."""
+    def features(self, vit_input: torch.Tensor, summary: torch.Tensor) -> torch.Tensor:
+        """`prepare_force_fields` output (B, pads, 3, s, s) + (B, pads, 3 or 5) -> (B, pads * (D + 3 or 5))."""
         B = vit_input.shape[0]
         f = pool_tokens(self.vit.tokens(vit_input.flatten(0, 1)), self.pooling)
-        return torch.cat([f.reshape(B, -1), totals.reshape(B, -1)], dim=-1)
+        return torch.cat([f.reshape(B, -1), summary.reshape(B, -1)], dim=-1)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
-        """`vit_features` output, its pad totals standardised -> (B, out_dim)."""
-        n_load = 3 * self.n_pads
+        """`vit_features` output, its pad summaries standardised -> (B, out_dim)."""
+        n_load = self.summary_dim * self.n_pads
         return self.project(self.feature_dropout(features[..., :-n_load])) + self.load_project(features[..., -n_load:])

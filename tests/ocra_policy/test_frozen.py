@@ -35,6 +35,8 @@ VARIANTS = {
     "ours": dict(tactile="pretrained", tactile_vit=TINY_VIT),
     # the 4 x 4 grid of token means (policy.tactile_pooling), on a ViT with a 4 x 4 token grid
     "ours_grid4": dict(tactile="pretrained", tactile_pooling="grid4", tactile_vit={**TINY_VIT, "image_size": 32}),
+    # the pads' imprint spreads beside their totals (policy.tactile_imprint)
+    "ours_imprint": dict(tactile="pretrained", tactile_imprint=True, tactile_vit=TINY_VIT),
     "ours_wo_tactile": dict(),
     "dp_rgb": dict(obs="rgb", image_size=32, rgb_crop=28, rgb_width=4),
     "dp_wo_oc": dict(obs="scene_cloud", prediction_type="epsilon"),
