@@ -246,7 +246,7 @@ def train_variant(
     check_batch(train.batch_size, world)
     torch.set_num_threads(train.threads or max(1, (os.cpu_count() or 1) // world.size))
     t_start, cpu_start = time.perf_counter(), time.process_time()
-    _, attrs = open_dataset(dataset_path)
+    group, attrs = open_dataset(dataset_path)
     config = policy_config(variant_policy(policy_params, variant), attrs, task, variant)
     rh = run_hash(config, train, dataset_path, policy_params.tactile_encoder)
     done = out_dir / SUMMARY_NAME
@@ -274,7 +274,7 @@ def train_variant(
                      cpu_s=cpu_before + time.process_time() - cpu_start)
         save_checkpoint(ckpt_dir, policy, ema.model, opt, state)
 
-    epoch, n_keyframes = training_epoch_rows(open_dataset(dataset_path)[0], ds_train.windows, config.n_obs_steps,
+    epoch, n_keyframes = training_epoch_rows(group, ds_train.windows, config.n_obs_steps,
                                              config.n_action_steps, train.keyframe_quantile,
                                              train.keyframe_repeat_for(task))
     loop = _Loop(policy, ema, opt, params, ds_train, ds_val, extra, mirror, camera_mirror_pairs(config, mirror, rig),

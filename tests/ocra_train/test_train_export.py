@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import pickle
 import subprocess
@@ -157,3 +158,15 @@ def test_loading_never_unpickles(trained, tmp_path, monkeypatch):
     (disguised / "model.safetensors").rename(disguised / "model.pt")
     with pytest.raises(FileNotFoundError, match="pickled checkpoints are refused"):
         load_policy(disguised)
+
+
+def test_keyframes_and_the_imprint_train_a_different_deterministic_run(trained):
+    root, ds, policy, train, summary = trained
+    on_train = dataclasses.replace(train, keyframe_repeat={"default": 0, "toy": 2}, keyframe_quantile=0.5)
+    on_policy = dataclasses.replace(policy, tactile_imprint={"default": False, "toy": True})
+    runs = [train_variant(ds, root / f"run_kf_{i}", on_policy, on_train, "toy", "ours") for i in range(2)]
+    assert runs[0]["keyframe_windows"] > 0 and runs[0]["run_hash"] != summary["run_hash"]
+    assert runs[0]["train_loss"] == runs[1]["train_loss"]  # seeded like any run
+    _same_weights(root / "run_kf_0" / "ema.safetensors", root / "run_kf_1" / "ema.safetensors")
+    on_config, plain_config = (json.loads((root / r / "config.json").read_text()) for r in ("run_kf_0", "run_a"))
+    assert on_config["tactile_imprint"] is True and "tactile_imprint" not in plain_config
