@@ -50,7 +50,7 @@ def tactile_totals_stats(path: str | Path, imprint: bool = False, cell_mm: float
     ends = np.asarray(group["meta/episode_ends"][...])
     starts = np.concatenate([[0], ends[:-1]])
     tac = group[f"data/{TACTILE}"]
-    if not imprint:
+    if not imprint:  # float64 sums, as before the imprint: the other tasks' normalisers keep their bytes
         totals = [np.asarray(tac[starts[e] : ends[e]], np.float64).sum(axis=(-1, -2)) for e in attrs["train_episodes"]]
         return compute_stats(np.concatenate(totals).reshape(-1, int(np.prod(tac.shape[1:3]))))
     from ocra_policy.models.tactile_encoder import pad_summary

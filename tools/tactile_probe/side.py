@@ -30,8 +30,7 @@ def side_features(policy, batch, rows) -> dict[str, torch.Tensor]:
 
     enc = policy.tactile_encoder
     fields = batch[TACTILE][torch.from_numpy(rows)][:, -1].float()  # the latest step: (n, pads, 3, h, w)
-    x, _ = prepare_force_fields(fields, policy.config.tactile_cell_mm, enc.vit.config)
-    _, summary = prepare_force_fields(fields, policy.config.tactile_cell_mm, enc.vit.config, imprint=True)
+    x, summary = prepare_force_fields(fields, policy.config.tactile_cell_mm, enc.vit.config, imprint=True)
     totals, spreads = summary[..., :3], summary[..., 3:]
     with torch.no_grad():
         tokens = enc.vit.eval().tokens(x.flatten(0, 1))
