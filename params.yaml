@@ -103,7 +103,11 @@ tasks:
     prompts: {manipulated: front red prism, context: [white tray, black tray, back red prism]}
     rotation: none   # carried upright, like the cups
     # yaw 0: the fingers close along x, on the two flats the row turns to them (sim/tasks/texture_sort.py)
-    grasp: {approach: top, below_top_m: 0.03, pregrasp_m: 0.10, min_height_m: 0.03}
+    # offset_m: the online cloud misses the far rim of a prism's top face, so the grasp lands towards
+    # the cameras (-y) and the hexagon's 17.3 mm flat can run off the 24 mm pad, its imprint then
+    # narrow. Stereo: 1.9 mm (median of 6 val grasps, `python tools/grasp_check.py --task
+    # texture_sort --offset-y-mm 0`; docs/status.md, stop 44)
+    grasp: {approach: top, below_top_m: 0.03, pregrasp_m: 0.10, min_height_m: 0.03, offset_m: [0.0, 0.002, 0.0]}
     release: set_down
     picks: 2         # a trial sorts both prisms, the front one first
   # the paper's depth analysis (Table VI): Stack's demonstrations and trials (the same world and
@@ -128,7 +132,9 @@ tasks:
     seed: 4000
     prompts: {manipulated: front red prism, context: [white tray, black tray, back red prism]}
     rotation: none
-    grasp: {approach: top, below_top_m: 0.03, pregrasp_m: 0.10, min_height_m: 0.03}
+    # offset_m: as texture_sort's, for this depth's own grasp bias: 5.0 mm towards the cameras (mean
+    # of 12 val grasps; docs/status.md, stop 44). Every other grasp field is its world's (a test checks)
+    grasp: {approach: top, below_top_m: 0.03, pregrasp_m: 0.10, min_height_m: 0.03, offset_m: [0.0, 0.005, 0.0]}
     release: set_down
     picks: 2
     params: {depth.backend: sensor}

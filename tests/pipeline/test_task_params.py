@@ -139,3 +139,21 @@ def test_make_demo_runs_the_demo_tasks_and_the_shared_stages_only(tmp_path):
     path.write_text(yaml.safe_dump(params, sort_keys=False))
     with pytest.raises(ParamsError, match=r"demo.tasks names \['juggle'\], which tasks does not define"):
         demo_targets(ROOT / "dvc.yaml", path)
+
+
+def test_a_twin_grasps_and_releases_as_the_task_of_its_world():
+    """A twin (tasks.<twin>.world names another task: another depth backend, rig or camera set)
+    is compared with that task in the reports, so it takes the same grasp and release. Only the
+    grasp's offset may differ: it corrects its own perception's bias (Texture Sort's sensor depth
+    grasps 5 mm towards the cameras, its stereo 2 mm; docs/status.md, stop 44)."""
+    from dataclasses import replace
+
+    from pipeline.tasks import task_spec
+
+    tasks = yaml.safe_load((ROOT / "params.yaml").read_text())["tasks"]
+    twins = {name: t["world"] for name, t in tasks.items()
+             if t.get("world") not in (None, name) and t["world"] in tasks}
+    assert {"texture_sort_sensor", "stack_single_view"} <= set(twins)
+    for twin, world in twins.items():
+        a, b = task_spec(twin), task_spec(world)
+        assert (replace(a.grasp, offset_m=b.grasp.offset_m), a.release, a.picks) == (b.grasp, b.release, b.picks), twin
