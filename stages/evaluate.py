@@ -109,6 +109,24 @@ class SimClock:
             self._pace.wait(dt)
 
 
+def sim_runner(world, task: str, policy, seed: int, deploy_params, force_model=None, spec=None,
+               online_depth: str | None = None, real_time: bool = False, record_video: bool = False):
+    """The deploy Runner on a simulated world's adapters, as a trial runs it (tools/grasp_check.py
+    runs its grasp alone)."""
+    from deploy.interfaces import make_adapter
+    from deploy.runner import Runner
+
+    rig = world.rig()
+    depth = None if online_depth is None else replace(task_section("depth", task), backend=online_depth)
+    robot = make_adapter("robot", "sim", deploy_params, world=world)
+    gripper = make_adapter("gripper", "sim", deploy_params, world=world)
+    cams = {c: make_adapter("camera", "sim", deploy_params, world=world, camera=c) for c in rig.camera_names}
+    pads = {p: make_adapter("tactile", "sim", deploy_params, world=world, pad=p) for p in rig.tactile_pads}
+    return Runner(policy, rig, world.scene.prompts, robot, gripper, cams, pads, deploy_params,
+                  SimClock(world, real_time), force_model=force_model, seed=seed, record_video=record_video,
+                  data_fps=world.cfg.fps, spec=spec or task_spec(task), depth_params=depth)
+
+
 def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim_cfg=None,
               force_model=None, video_path: Path | None = None, spec=None, online_depth: str | None = None,
               real_time: bool = False) -> dict:
@@ -116,24 +134,14 @@ def run_trial(task: str, policy, seed: int, eval_params, deploy_params=None, sim
     task's TaskSpec (its grasp and release rule; default: params.yaml's tasks.<task>).
     ``online_depth``: the online perception's depth backend instead of params depth.backend.
     ``real_time``: the loop at the control rate in wall time (SimClock), for timing it."""
-    from deploy.interfaces import make_adapter
-    from deploy.runner import Runner
     from sim.robot_env import RobotWorld, truth_success
 
     deploy_params = deploy_params or load_section("deploy")
     world = RobotWorld(task, seed, sim_cfg, eval_params.camera_override)
     t0 = time.perf_counter()
     try:
-        rig = world.rig()
-        depth = None if online_depth is None else replace(task_section("depth", task), backend=online_depth)
-        robot = make_adapter("robot", "sim", deploy_params, world=world)
-        gripper = make_adapter("gripper", "sim", deploy_params, world=world)
-        cams = {c: make_adapter("camera", "sim", deploy_params, world=world, camera=c) for c in rig.camera_names}
-        pads = {p: make_adapter("tactile", "sim", deploy_params, world=world, pad=p) for p in rig.tactile_pads}
-        runner = Runner(policy, rig, world.scene.prompts, robot, gripper, cams, pads, deploy_params,
-                        SimClock(world, real_time), force_model=force_model, seed=seed,
-                        record_video=video_path is not None,
-                        data_fps=world.cfg.fps, spec=spec or task_spec(task), depth_params=depth)
+        runner = sim_runner(world, task, policy, seed, deploy_params, force_model, spec, online_depth,
+                            real_time, record_video=video_path is not None)
         res = runner.run(eval_params.max_trial_s * runner.spec.picks)  # max_trial_s is per pick
         verdict = truth_success(world, res.stop_reason, res.completed, res.released, runner.spec.picks)
         if video_path is not None and res.frames:

@@ -33,20 +33,13 @@ def band_centres(fields: np.ndarray, cell_mm: float) -> list[float]:
 
 
 def grasp_once(task: str, seed: int, policy, force_model, spec, eval_params, deploy_params, sim_cfg) -> dict:
-    from deploy.interfaces import make_adapter
-    from deploy.runner import Runner
     from ocra_policy.observation import TACTILE
     from sim.robot_env import RobotWorld
-    from stages.evaluate import SimClock
+    from stages.evaluate import sim_runner
 
     world = RobotWorld(task, seed, sim_cfg, eval_params.camera_override)
     try:
-        rig = world.rig()
-        adapters = {k: make_adapter(k, "sim", deploy_params, world=world) for k in ("robot", "gripper")}
-        cams = {c: make_adapter("camera", "sim", deploy_params, world=world, camera=c) for c in rig.camera_names}
-        pads = {p: make_adapter("tactile", "sim", deploy_params, world=world, pad=p) for p in rig.tactile_pads}
-        runner = Runner(policy, rig, world.scene.prompts, adapters["robot"], adapters["gripper"], cams, pads,
-                        deploy_params, SimClock(world, False), force_model=force_model, seed=seed, spec=spec)
+        runner = sim_runner(world, task, policy, seed, deploy_params, force_model, spec)
         runner.approach_and_grasp()
         T_rel = np.linalg.inv(world.object_poses()[0]) @ world.tcp_pose()
         step = runner.observation_step(runner.observe())
